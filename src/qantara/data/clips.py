@@ -1,0 +1,156 @@
+"""Windowed clips for training: T frames every `frameskip` rows, with action chunks.
+
+A clip starting at row s of an episode holds frames s, s+fs, ..., s+(T-1)fs and
+the T-1 action tokens between them: token t is the `fs` raw actions of rows
+s+t*fs .. s+(t+1)*fs-1, flattened to fs*A numbers (SPEC section 2). Clips start
+at every offset. Non-pixel columns are z-scored with per-dimension statistics.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+
+from .hdf5 import DatasetError, list_columns, validate
+
+NORMALISED = ("action", "proprio", "state")
+
+
+@dataclass
+class Normaliser:
+    """Per-dimension z-scoring; travels with the checkpoint as plain lists."""
+
+    mean: dict[str, np.ndarray]
+    std: dict[str, np.ndarray]
+
+    @classmethod
+    def fit(cls, columns: dict[str, np.ndarray]) -> Normaliser:
+        mean, std = {}, {}
+        for name, v in columns.items():
+            v = np.asarray(v, np.float64).reshape(len(v), -1)
+            ok = ~np.isnan(v).any(axis=1)
+            if not ok.any():
+                raise DatasetError(f"column {name!r} has no finite row to fit statistics on")
+            m, s = v[ok].mean(0), v[ok].std(0)
+            s[s < 1e-8] = 1.0
+            mean[name], std[name] = m.astype(np.float32), s.astype(np.float32)
+        return cls(mean, std)
+
+    def normalise(self, name: str, x):
+        return (x - self.mean[name]) / self.std[name]
+
+    def denormalise(self, name: str, x):
+        if isinstance(x, torch.Tensor):
+            m = torch.as_tensor(self.mean[name], device=x.device, dtype=x.dtype)
+            s = torch.as_tensor(self.std[name], device=x.device, dtype=x.dtype)
+            return x * s + m
+        return x * self.std[name] + self.mean[name]
+
+    def to_json(self) -> dict:
+        return {"mean": {k: v.tolist() for k, v in self.mean.items()},
+                "std": {k: v.tolist() for k, v in self.std.items()}}
+
+    @classmethod
+    def from_json(cls, d: dict) -> Normaliser:
+        return cls({k: np.asarray(v, np.float32) for k, v in d["mean"].items()},
+                   {k: np.asarray(v, np.float32) for k, v in d["std"].items()})
+
+
+def stats_path(data_path: str | os.PathLike) -> Path:
+    p = Path(data_path)
+    return p.with_name(p.name + ".stats.json")
+
+
+class ClipDataset(torch.utils.data.Dataset):
+    """Clips of `num_frames` frames every `frameskip` rows, from one HDF5 file.
+
+    Pixels are read lazily from compressed chunks unless the column fits under
+    `max_memory_bytes`, in which case it is loaded once (much faster on CPU).
+    Items: pixels (T, H, W, 3) uint8, action (T-1, fs*A) float32 normalised.
+    """
+
+    def __init__(self, path: str | os.PathLike, num_frames: int = 4, frameskip: int = 5,
+                 max_memory_bytes: int = 3 * 2**30, normaliser: Normaliser | None = None):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise DatasetError(f"{self.path}: no such file")
+        if num_frames < 2 or frameskip < 1:
+            raise ValueError(f"need num_frames >= 2 and frameskip >= 1, got "
+                             f"{num_frames}, {frameskip}")
+        self.T, self.fs = num_frames, frameskip
+        self.span = (num_frames - 1) * frameskip + 1  # rows a clip touches
+        with h5py.File(self.path, "r") as f:
+            cols = validate(self.path, f, min_len=self.span)
+            self.ep_len = cols["ep_len"][()].astype(np.int64)
+            self.ep_offset = cols["ep_offset"][()].astype(np.int64)
+            raw_action = cols["action"][()].astype(np.float32)
+            self.columns = {n: (d.shape, d.dtype) for n, d in cols.items()}
+            extra = {n: cols[n][()] for n in NORMALISED[1:] if n in cols}
+            px = cols["pixels"]
+            self.image_shape = px.shape[1:]
+            self._pixels_mem = px[()] if px.size <= max_memory_bytes else None
+            self.attrs = dict(f.attrs)
+        self.action_dim = raw_action.shape[1]
+        if normaliser is None:
+            normaliser = self._load_or_fit_stats({"action": raw_action, **extra})
+        self.normaliser = normaliser
+        act = normaliser.normalise("action", raw_action)
+        self.action = np.nan_to_num(act, nan=0.0).astype(np.float32)  # last rows -> 0
+        starts = [off + np.arange(n - self.span + 1) for off, n in zip(self.ep_offset, self.ep_len)]
+        self.starts = np.concatenate(starts).astype(np.int64)
+        self._h5 = None
+
+    def _load_or_fit_stats(self, columns: dict[str, np.ndarray]) -> Normaliser:
+        sp = stats_path(self.path)
+        if sp.exists() and sp.stat().st_mtime >= self.path.stat().st_mtime:
+            return Normaliser.from_json(json.loads(sp.read_text()))
+        norm = Normaliser.fit(columns)
+        tmp = sp.with_name(f".{sp.name}.tmp-{os.getpid()}")
+        tmp.write_text(json.dumps(norm.to_json(), indent=1))
+        os.replace(tmp, sp)
+        return norm
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def _pixel_rows(self, rows: np.ndarray) -> np.ndarray:
+        if self._pixels_mem is not None:
+            return self._pixels_mem[rows]
+        if self._h5 is None:  # opened per process: h5py handles do not survive fork
+            self._h5 = h5py.File(self.path, "r")
+        flat = rows.reshape(-1)
+        order = np.argsort(flat)
+        uniq, inv = np.unique(flat[order], return_inverse=True)
+        data = self._h5["pixels"][uniq]
+        out = np.empty((len(flat),) + data.shape[1:], data.dtype)
+        out[order] = data[inv]
+        return out.reshape(rows.shape + data.shape[1:])
+
+    def batch(self, index) -> dict[str, torch.Tensor]:
+        """Vectorised gather of clips `index` (array of clip ids)."""
+        s = self.starts[np.asarray(index)]
+        frame_rows = s[:, None] + self.fs * np.arange(self.T)[None]
+        act_rows = s[:, None] + np.arange((self.T - 1) * self.fs)[None]
+        action = self.action[act_rows].reshape(len(s), self.T - 1, self.fs * self.action_dim)
+        return {"pixels": torch.from_numpy(self._pixel_rows(frame_rows)),
+                "action": torch.from_numpy(action)}
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        b = self.batch([i])
+        return {k: v[0] for k, v in b.items()}
+
+
+def read_columns(path: str | os.PathLike, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Read whole non-pixel columns (for evaluation starts and goals)."""
+    with h5py.File(path, "r") as f:
+        cols = list_columns(f)
+        missing = [n for n in names if n not in cols]
+        if missing:
+            raise DatasetError(f"{path}: missing column(s) {missing}")
+        return {n: cols[n][()] for n in names}

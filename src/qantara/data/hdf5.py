@@ -1,0 +1,189 @@
+"""The dataset file: stable-worldmodel's flat HDF5 layout (SPEC section 6).
+
+One row per env step, all episodes concatenated. Per-episode `ep_len` (int32)
+and `ep_offset` (int64); per-row `ep_idx`, `step_idx`, `pixels` (N, H, W, 3)
+uint8, `action` (N, A) float32 whose last row per episode is NaN, plus
+env-specific columns. Files are written to a temporary name and renamed, so a
+killed writer never leaves a half-file under the final name.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import hdf5plugin
+import numpy as np
+
+PER_EPISODE = ("ep_len", "ep_offset")
+
+
+class DatasetError(ValueError):
+    """A dataset file that cannot be used, with the file, column and row named."""
+
+
+def _pixel_compression() -> dict:
+    # blosc-zstd reads 2-3x faster than gzip at a smaller size (ENVS.md)
+    return dict(hdf5plugin.Blosc(cname="zstd", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+
+
+class EpisodeWriter:
+    """Append episodes (dicts of equal-length per-step arrays) to a new HDF5 file.
+
+    Use as a context manager; the file appears under `path` only on a clean exit.
+    """
+
+    def __init__(self, path: str | os.PathLike, attrs: dict | None = None, chunk_rows: int = 64):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self.attrs = attrs or {}
+        self.chunk_rows = chunk_rows
+        self.f: h5py.File | None = None
+        self.rows = 0
+        self.ep_len: list[int] = []
+        self.ep_offset: list[int] = []
+
+    def __enter__(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = h5py.File(self.tmp, "w", track_order=True)
+        for k, v in self.attrs.items():
+            self.f.attrs[k] = v
+        return self
+
+    def _create(self, name: str, arr: np.ndarray) -> None:
+        shape = (0,) + arr.shape[1:]
+        kw = {}
+        if name == "pixels":
+            kw = _pixel_compression()
+            chunks = (min(self.chunk_rows, 16),) + arr.shape[1:]
+        else:
+            chunks = (1024,) + arr.shape[1:]
+        self.f.create_dataset(name, shape=shape, maxshape=(None,) + arr.shape[1:],
+                              dtype=arr.dtype, chunks=chunks, track_times=False, **kw)
+
+    def append(self, episode: dict[str, np.ndarray]) -> None:
+        n = len(episode["action"])
+        episode = dict(episode)
+        episode["ep_idx"] = np.full(n, len(self.ep_len), np.int32)
+        episode["step_idx"] = np.arange(n, dtype=np.int32)
+        for name, arr in episode.items():
+            arr = np.asarray(arr)
+            if len(arr) != n:
+                raise DatasetError(f"{self.path}: column {name!r} has {len(arr)} rows, "
+                                   f"action has {n} (episode {len(self.ep_len)})")
+            if name not in self.f:
+                self._create(name, arr)
+            d = self.f[name]
+            d.resize(self.rows + n, axis=0)
+            d[self.rows:] = arr
+        self.ep_len.append(n)
+        self.ep_offset.append(self.rows)
+        self.rows += n
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if exc_type is None:
+                self.f.create_dataset("ep_len", data=np.asarray(self.ep_len, np.int32),
+                                      track_times=False)
+                self.f.create_dataset("ep_offset", data=np.asarray(self.ep_offset, np.int64),
+                                      track_times=False)
+            self.f.close()
+            if exc_type is None:
+                os.replace(self.tmp, self.path)
+        finally:
+            if self.tmp.exists():
+                self.tmp.unlink()
+        return False
+
+
+def flat_key(key: str) -> str:
+    """stable-worldmodel nests `a/b` keys as groups; we read them as `a_b`."""
+    return key.replace("/", "_")
+
+
+def list_columns(f: h5py.File) -> dict[str, h5py.Dataset]:
+    out: dict[str, h5py.Dataset] = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            out[flat_key(name)] = obj
+
+    f.visititems(visit)
+    return out
+
+
+def validate(path: str | os.PathLike, f: h5py.File, min_len: int = 1,
+             state_columns: tuple[str, ...] = ()) -> dict[str, h5py.Dataset]:
+    """Check the layout; return the columns. Raises DatasetError naming what is wrong."""
+    cols = list_columns(f)
+    for need in ("ep_len", "ep_offset", "pixels", "action", *state_columns):
+        if need not in cols:
+            raise DatasetError(f"{path}: missing column {need!r} (has {sorted(cols)})")
+    ep_len = np.asarray(cols["ep_len"][()]).astype(np.int64).reshape(-1)
+    ep_off = np.asarray(cols["ep_offset"][()]).astype(np.int64).reshape(-1)
+    if ep_len.shape != ep_off.shape:
+        raise DatasetError(f"{path}: ep_len has {len(ep_len)} entries, ep_offset {len(ep_off)}")
+    n = cols["action"].shape[0]
+    if ep_len.sum() != n:
+        raise DatasetError(f"{path}: ep_len sums to {ep_len.sum()} rows but column 'action' "
+                           f"has {n} rows")
+    expect = np.concatenate([[0], np.cumsum(ep_len)[:-1]])
+    bad = np.flatnonzero(ep_off != expect)
+    if bad.size:
+        e = int(bad[0])
+        raise DatasetError(f"{path}: ep_offset[{e}] = {ep_off[e]} disagrees with ep_len "
+                           f"(episode {e} should start at row {expect[e]})")
+    short = np.flatnonzero(ep_len < min_len)
+    if short.size:
+        e = int(short[0])
+        raise DatasetError(f"{path}: episode {e} (rows {ep_off[e]}..{ep_off[e] + ep_len[e] - 1}) "
+                           f"has {ep_len[e]} steps, shorter than one clip ({min_len} steps)")
+    px = cols["pixels"]
+    if px.dtype != np.uint8 or px.ndim != 4 or px.shape[-1] != 3:
+        raise DatasetError(f"{path}: column 'pixels' must be (N, H, W, 3) uint8, "
+                           f"got {px.shape} {px.dtype}")
+    for name, d in cols.items():
+        if name in PER_EPISODE:
+            continue
+        if d.shape[0] != n:
+            raise DatasetError(f"{path}: column {name!r} has {d.shape[0]} rows, expected {n}")
+    act = cols["action"]
+    if act.ndim != 2 or not np.issubdtype(act.dtype, np.floating):
+        raise DatasetError(f"{path}: column 'action' must be (N, A) float, got "
+                           f"{act.shape} {act.dtype}")
+    a = np.asarray(act[()])
+    nan_rows = np.isnan(a).any(axis=1)
+    last = ep_off + ep_len - 1
+    nan_rows[last] = False  # the last row of an episode has no action
+    if nan_rows.any():
+        r = int(np.flatnonzero(nan_rows)[0])
+        e = int(np.searchsorted(ep_off, r, side="right") - 1)
+        raise DatasetError(f"{path}: column 'action' is NaN at row {r} (episode {e}, step "
+                           f"{r - ep_off[e]}), inside the episode")
+    for name in state_columns:
+        v = np.asarray(cols[name][()])
+        if not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
+            r = int(np.flatnonzero(~np.isfinite(v).reshape(len(v), -1).all(1))[0])
+            raise DatasetError(f"{path}: column {name!r} is not finite at row {r}")
+    return cols
+
+
+def describe(path: str | os.PathLike) -> str:
+    """A human-readable summary: episodes, rows, columns with shapes and dtypes."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(f"{path}: no such file")
+    with h5py.File(path, "r") as f:
+        cols = list_columns(f)
+        lines = [f"{path}"]
+        if "ep_len" in cols:
+            ep_len = cols["ep_len"][()]
+            lines.append(f"  episodes: {len(ep_len)}   rows: {int(ep_len.sum())}   "
+                         f"length min/mean/max: {ep_len.min()}/{ep_len.mean():.1f}/{ep_len.max()}")
+        for k, v in f.attrs.items():
+            lines.append(f"  attr {k}: {v}")
+        for name, d in cols.items():
+            comp = d.compression or ("filter" if d._filters else "none")
+            lines.append(f"  {name:<14} {str(d.shape):<22} {str(d.dtype):<8} {comp}")
+    return "\n".join(lines)

@@ -1,0 +1,61 @@
+"""Environment registry: `make(name, **kwargs)` builds an env, `collector(name)` its data policy.
+
+Each entry names the env class, the scripted collector that generates its
+offline dataset and the dataset columns the env reads back (`state` for
+`set_state`). Adding an environment touches only its module and one line here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    name: str
+    make_env: Callable[..., object]
+    # run_episode(env, rng, max_steps) -> dict of per-step arrays (see data.collect)
+    run_episode: Callable[..., dict]
+    action_dim: int
+    description: str
+
+
+_REGISTRY: dict[str, EnvSpec] = {}
+
+
+def register(spec: EnvSpec) -> None:
+    _REGISTRY[spec.name] = spec
+
+
+def names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def spec(name: str) -> EnvSpec:
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown environment {name!r}; known: {', '.join(names())}")
+    return _REGISTRY[name]
+
+
+def make(name: str, **kwargs):
+    """Build the environment registered under `name`."""
+    return spec(name).make_env(**kwargs)
+
+
+def _make_tworoom(**kw):
+    from .tworoom import TwoRoomEnv
+
+    return TwoRoomEnv(**kw)
+
+
+def _tworoom_episode(env, rng, max_steps):
+    from .tworoom import collect_episode
+
+    return collect_episode(env, rng, max_steps)
+
+
+register(EnvSpec("tworoom", _make_tworoom, _tworoom_episode, 2,
+                 "PLDM Two-Room navigation, noisy door-then-target expert"))
