@@ -1,0 +1,110 @@
+"""Checkpoints: safetensors tensors + a JSON config, never pickles.
+
+A run directory holds `step_XXXXXXX/` folders (model.safetensors, optim.safetensors,
+config.json) and a `latest` file naming the newest complete one. A folder is
+written under a temporary name and renamed, then `latest` is replaced
+atomically, so a kill at any moment leaves the previous checkpoint usable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from .config import Config
+from .data.clips import Normaliser
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+def resolve(path: str | os.PathLike) -> Path:
+    """A run directory (via its `latest` file) or a step folder -> the step folder."""
+    p = Path(path)
+    if (p / "latest").exists():
+        p = p / (p / "latest").read_text().strip()
+    if not (p / "model.safetensors").exists() or not (p / "config.json").exists():
+        raise CheckpointError(f"{path}: no checkpoint here (need model.safetensors + config.json "
+                              f"or a run directory with a 'latest' file)")
+    return p
+
+
+def _optim_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    out = {}
+    for i, st in opt.state_dict()["state"].items():
+        for k, v in st.items():
+            out[f"{i}.{k}"] = v if torch.is_tensor(v) else torch.tensor(v)
+    return out
+
+
+def _load_optim(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> None:
+    sd = opt.state_dict()
+    state: dict[int, dict] = {}
+    for key, v in tensors.items():
+        i, k = key.split(".", 1)
+        state.setdefault(int(i), {})[k] = v
+    sd["state"] = state
+    opt.load_state_dict(sd)
+
+
+def save(run_dir: str | os.PathLike, model: torch.nn.Module, cfg: Config, normaliser: Normaliser,
+         step: int, optimizer: torch.optim.Optimizer | None = None, meta: dict | None = None,
+         keep: int = 2) -> Path:
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    name = f"step_{step:07d}"
+    tmp = run_dir / f".{name}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    save_file(state, tmp / "model.safetensors")
+    if optimizer is not None:
+        save_file({k: v.cpu().contiguous() for k, v in _optim_tensors(optimizer).items()},
+                  tmp / "optim.safetensors")
+    doc = {"config": cfg.to_json(), "normaliser": normaliser.to_json(), "step": step,
+           "meta": meta or {}}
+    (tmp / "config.json").write_text(json.dumps(doc, indent=1))
+    final = run_dir / name
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+    latest_tmp = run_dir / ".latest.tmp"
+    latest_tmp.write_text(name)
+    os.replace(latest_tmp, run_dir / "latest")
+    old = sorted(p for p in run_dir.glob("step_*") if p.is_dir() and p.name != name)
+    for p in old[:-(keep - 1)] if keep > 1 else old:
+        shutil.rmtree(p, ignore_errors=True)
+    return final
+
+
+def load(path: str | os.PathLike, map_location: str = "cpu"):
+    """-> (WorldModel in eval mode, Config, Normaliser, doc dict)."""
+    from .model.world_model import WorldModel
+
+    folder = resolve(path)
+    try:
+        doc = json.loads((folder / "config.json").read_text())
+        cfg = Config.from_json(doc["config"])
+        norm = Normaliser.from_json(doc["normaliser"])
+    except (KeyError, json.JSONDecodeError, TypeError) as e:
+        raise CheckpointError(f"{folder / 'config.json'}: malformed ({e})") from None
+    model = WorldModel(cfg)
+    state = load_file(folder / "model.safetensors", device=map_location)
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(f"{folder}: weights do not match the config (missing {missing[:3]}, "
+                              f"unexpected {unexpected[:3]})")
+    model.eval()
+    doc["folder"] = str(folder)
+    return model, cfg, norm, doc
+
+
+def load_optimizer(path: str | os.PathLike, optimizer: torch.optim.Optimizer) -> None:
+    f = resolve(path) / "optim.safetensors"
+    if f.exists():
+        _load_optim(optimizer, load_file(f))

@@ -1,0 +1,110 @@
+"""`qantara collect | inspect | train | eval | demo | bench`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+from pathlib import Path
+
+
+def _command_line() -> str:
+    return "qantara " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _write_json(path: str | Path, doc: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=2))
+    os.replace(tmp, path)
+
+
+def cmd_collect(args) -> int:
+    from .data.collect import collect
+
+    stats = collect(args.env, args.episodes, args.out, seed=args.seed, workers=args.workers,
+                    image_size=args.image_size, max_steps=args.max_steps)
+    print(f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
+          f"{stats['seconds']:.1f} s ({stats['env_steps_per_s']:.0f} steps/s)")
+    if args.results:
+        _write_json(args.results, {"command": _command_line(), **stats})
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from .data import describe
+
+    print(describe(args.path))
+    return 0
+
+
+def cmd_train(args) -> int:
+    from .config import apply_overrides, preset
+    from .train.loop import train
+
+    cfg = preset(args.preset)
+    overrides = list(args.overrides)
+    if args.steps is not None:
+        overrides.append(f"train.steps={args.steps}")
+    if args.epochs is not None:
+        overrides += [f"train.epochs={args.epochs}", "train.steps=0"]
+    if args.seed is not None:
+        overrides.append(f"train.seed={args.seed}")
+    cfg = apply_overrides(cfg, overrides)
+    summary = train(args.data, cfg, args.out, resume=args.resume)
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from . import envs
+
+    p = argparse.ArgumentParser(prog="qantara", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    c = sub.add_parser("collect", help="generate an offline dataset with a scripted collector")
+    c.add_argument("env", choices=envs.names())
+    c.add_argument("--episodes", type=int, required=True)
+    c.add_argument("--out", required=True)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--workers", type=int, default=2)
+    c.add_argument("--image-size", type=int, default=64)
+    c.add_argument("--max-steps", type=int, default=100)
+    c.add_argument("--results", help="also write the collection rate to this JSON file")
+    c.set_defaults(fn=cmd_collect)
+
+    i = sub.add_parser("inspect", help="print a dataset's episodes, columns, shapes, dtypes")
+    i.add_argument("path")
+    i.set_defaults(fn=cmd_inspect)
+
+    t = sub.add_parser("train", help="train a world model on one dataset")
+    t.add_argument("--data", required=True)
+    t.add_argument("--preset", choices=["cpu", "paper"], default="cpu")
+    t.add_argument("--steps", type=int)
+    t.add_argument("--epochs", type=float)
+    t.add_argument("--out", required=True)
+    t.add_argument("--seed", type=int)
+    t.add_argument("--resume", action="store_true")
+    t.add_argument("overrides", nargs="*", help="section.key=value, e.g. objective.gamma=0.5")
+    t.set_defaults(fn=cmd_train)
+
+    try:
+        from .eval.cli import add_commands
+
+        add_commands(sub)
+    except ImportError:
+        pass
+
+    args = p.parse_args(argv)
+    try:
+        return args.fn(args)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        print(f"qantara {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""Typed configuration: model, objective, training and planning, with presets per scale.
+
+`paper` is the published recipe (ViT-tiny at 224 px, ~21.5M parameters, GPU);
+`cpu` is sized by measurement so that training and 50-episode evaluations fit
+a 2-core machine (see benchmarks/ and the README). Every ablation of the paper
+is a value here, not an `if` in the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import asdict, dataclass, field
+
+from .model.encoder import EncoderConfig
+from .model.layout import EDGES, PAPER_MODES
+from .model.predictor import PredictorConfig
+
+
+@dataclass
+class ObjectiveConfig:
+    modes: tuple[str, ...] = PAPER_MODES  # any subset of layout.EDGES
+    gamma: float = 1.0  # Brownian-bridge noise scale
+    bridge: bool = True  # False: Gaussian source on the state axis (ablation)
+    chain: str = "cumprod"  # "cumprod" (monotone) or "independent" per-block uniforms
+    w_state: float = 3.0
+    w_action: float = 1.0
+    w_sigreg: float = 0.09
+    sigreg_projections: int = 1024
+    w_decoder: float = 0.0  # >0 trains the visualisation decoder on detached predictions
+
+
+@dataclass
+class TrainConfig:
+    batch_size: int = 128
+    lr: float = 3e-4
+    weight_decay: float = 1e-3
+    warmup_frac: float = 0.01
+    grad_clip: float = 1.0
+    steps: int = 0  # 0: derive from epochs
+    epochs: float = 10.0
+    log_every: int = 10
+    ckpt_every: int = 500
+    seed: int = 11
+
+
+@dataclass
+class PlanConfig:
+    """Inference defaults (SPEC section 3)."""
+
+    horizon: int = 5  # action tokens per plan
+    candidates: int = 300
+    elites: int = 30
+    iterations: int = 10
+    init_std: float = 1.0
+    state_steps: int = 4  # K of the forward rollout
+    action_steps: int = 2  # K Euler steps of BC / video-inverse
+    history: int = 3  # clean latents kept in the rollout window
+    max_rows: int = 32768  # cap on predictor rows per call (memory)
+
+
+@dataclass
+class Config:
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    num_frames: int = 4  # window: history 3 + 1
+    frameskip: int = 5
+    raw_action_dim: int = 2
+    preset: str = "paper"
+
+    def validate(self) -> Config:
+        bad = [m for m in self.objective.modes if m not in EDGES]
+        if bad or not self.objective.modes:
+            raise ValueError(f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
+                             f"got {self.objective.modes}")
+        if self.objective.chain not in ("cumprod", "independent"):
+            raise ValueError(f"objective.chain must be 'cumprod' or 'independent', "
+                             f"got {self.objective.chain!r}")
+        if self.predictor.latent_dim != self.encoder.latent_dim:
+            raise ValueError("predictor.latent_dim must equal encoder.latent_dim")
+        if self.predictor.action_dim != self.frameskip * self.raw_action_dim:
+            raise ValueError(f"predictor.action_dim ({self.predictor.action_dim}) must be "
+                             f"frameskip x raw_action_dim = {self.frameskip * self.raw_action_dim}")
+        for name, v in [("num_frames", self.num_frames), ("frameskip", self.frameskip),
+                        ("train.batch_size", self.train.batch_size),
+                        ("plan.elites", self.plan.elites)]:
+            if v < 1:
+                raise ValueError(f"{name} must be >= 1, got {v}")
+        if self.plan.elites > self.plan.candidates:
+            raise ValueError("plan.elites must not exceed plan.candidates")
+        if not 0 <= self.predictor.dropout < 1 or self.objective.gamma < 0:
+            raise ValueError("predictor.dropout must be in [0, 1) and objective.gamma >= 0")
+        return self
+
+    def with_action_dim(self, raw_action_dim: int) -> Config:
+        self.raw_action_dim = raw_action_dim
+        self.predictor.action_dim = self.frameskip * raw_action_dim
+        return self
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> Config:
+        return _build(cls, d).validate()
+
+
+def _build(cls, d: dict):
+    hints = typing.get_type_hints(cls)
+    kw = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in d:
+            continue
+        v, t = d[f.name], hints[f.name]
+        if dataclasses.is_dataclass(t):
+            v = _build(t, v)
+        elif typing.get_origin(t) is tuple:
+            v = tuple(v)
+        kw[f.name] = v
+    return cls(**kw)
+
+
+def preset(name: str) -> Config:
+    """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores)."""
+    if name == "paper":
+        return Config(preset="paper").validate()
+    if name == "cpu":
+        D = 64
+        cfg = Config(
+            preset="cpu",
+            encoder=EncoderConfig(kind="cnn", image_size=64, cnn_channels=(16, 32, 64, 128),
+                                  latent_dim=D, projector_hidden=512),
+            predictor=PredictorConfig(latent_dim=D, width=128, depth=4, heads=4, head_dim=32,
+                                      mlp_dim=512, head_hidden=512),
+            objective=ObjectiveConfig(sigreg_projections=256),
+            train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
+            plan=PlanConfig(state_steps=2),
+        )
+        return cfg.validate()
+    raise ValueError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
+
+
+def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
+    """`section.key=value` strings (e.g. `objective.gamma=0.5`, `objective.modes=forward,policy`)."""
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} must look like section.key=value")
+        key, raw = item.split("=", 1)
+        obj, parts = cfg, key.split(".")
+        for p in parts[:-1]:
+            if not hasattr(obj, p):
+                raise ValueError(f"override {item!r}: no config section {p!r}")
+            obj = getattr(obj, p)
+        name = parts[-1]
+        if not dataclasses.is_dataclass(obj) or name not in {f.name for f in
+                                                            dataclasses.fields(obj)}:
+            raise ValueError(f"override {item!r}: unknown key {key!r}")
+        t = typing.get_type_hints(type(obj))[name]
+        setattr(obj, name, _parse(raw, t, item))
+    return cfg.validate()
+
+
+def _parse(raw: str, t, item: str):
+    try:
+        if t is bool:
+            if raw.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return raw.lower() in ("true", "1")
+        if typing.get_origin(t) is tuple:
+            inner = typing.get_args(t)[0]
+            return tuple(inner(x) for x in raw.split(",") if x)
+        if t in (int, float, str):
+            return t(raw)
+        return json.loads(raw)
+    except ValueError:
+        raise ValueError(f"override {item!r}: cannot read {raw!r} as {t}") from None

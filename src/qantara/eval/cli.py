@@ -1,0 +1,63 @@
+"""The `eval`, `demo` and `bench` subcommands (kept apart from the data-only CLI)."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+from pathlib import Path
+
+
+def _command_line() -> str:
+    return "qantara " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def cmd_eval(args) -> int:
+    from .evaluate import evaluate, markdown_table, save_result
+
+    names = ["cem", "bc", "video_inverse"] if args.paradigm == "all" else [args.paradigm]
+    plan = {}
+    for item in args.plan:
+        k, v = item.split("=", 1)
+        plan[k] = type(getattr(__import__("qantara.config", fromlist=["PlanConfig"])
+                               .PlanConfig(), k))(v)
+    seeds = tuple(range(args.seed, args.seed + args.eval_seeds))
+    res = evaluate(args.checkpoint, args.data, names, episodes=args.episodes, seeds=seeds,
+                   cached=not args.full_recompute, gif=args.gif, plan_overrides=plan)
+    res["command"] = _command_line()
+    print(markdown_table(res))
+    if args.out:
+        save_result(args.out, res)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import demo
+
+    demo(args.out, episodes=args.episodes, steps=args.steps, eval_episodes=args.eval_episodes)
+    return 0
+
+
+def add_commands(sub) -> None:
+    e = sub.add_parser("eval", help="evaluate a checkpoint's paradigms (LeWM-suite protocol)")
+    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--data", required=True, help="dataset whose episodes give starts and goals")
+    e.add_argument("--paradigm", choices=["cem", "bc", "video_inverse", "all"], default="all")
+    e.add_argument("--episodes", type=int, default=50)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--eval-seeds", type=int, default=1, help="seeds seed .. seed+n-1")
+    e.add_argument("--out", help="JSON result (a Markdown table is written beside it)")
+    e.add_argument("--gif", help="GIF of a few episodes, observation beside goal")
+    e.add_argument("--full-recompute", action="store_true", help="reference rollout, no cache")
+    e.add_argument("--plan", nargs="*", default=[], help="plan.key=value, e.g. candidates=100")
+    e.set_defaults(fn=cmd_eval)
+
+    d = sub.add_parser("demo", help="collect Two-Room, train the cpu preset, evaluate all three")
+    d.add_argument("--out", default="runs/demo")
+    d.add_argument("--episodes", type=int, default=400)
+    d.add_argument("--steps", type=int, default=1200)
+    d.add_argument("--eval-episodes", type=int, default=20)
+    d.set_defaults(fn=cmd_demo)
+
+

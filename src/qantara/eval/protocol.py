@@ -1,0 +1,101 @@
+"""Goal-conditioned evaluation (LeWM suite, SPEC section 4), all episodes in lockstep.
+
+Episode i starts at a dataset row of step s <= ep_len - 26 and has as goal the
+same episode's state and frame at s + 25; the policy gets 50 env steps; the
+episode succeeds if the env reports the goal reached at any step. Starts that
+are already solved are counted and reported (they inflate SR).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from .. import envs
+from ..data.hdf5 import DatasetError, list_columns, validate
+
+GOAL_OFFSET = 25
+BUDGET = 50
+
+
+@dataclass
+class EpisodeStarts:
+    rows: np.ndarray  # dataset row of each start
+    goal_rows: np.ndarray  # row + 25
+    episode: np.ndarray
+    step: np.ndarray
+
+
+def sample_starts(ep_len: np.ndarray, ep_offset: np.ndarray, n: int, seed: int,
+                  goal_offset: int = GOAL_OFFSET) -> EpisodeStarts:
+    """Uniform over every valid (episode, s) with s <= ep_len - 1 - goal_offset."""
+    valid = np.maximum(np.asarray(ep_len) - goal_offset, 0)  # number of valid s per episode
+    if valid.sum() == 0:
+        raise DatasetError(f"no episode is longer than the goal offset {goal_offset}")
+    rng = np.random.default_rng(seed)
+    flat = rng.choice(int(valid.sum()), size=n, replace=valid.sum() < n)
+    cum = np.cumsum(valid)
+    ep = np.searchsorted(cum, flat, side="right")
+    s = flat - np.concatenate([[0], cum[:-1]])[ep]
+    rows = ep_offset[ep] + s
+    return EpisodeStarts(rows, rows + goal_offset, ep, s)
+
+
+def load_eval_data(path, starts_seed: int, episodes: int):
+    """Starts, goal states and goal frames of `episodes` evaluation episodes."""
+    with h5py.File(path, "r") as f:
+        cols = validate(path, f, min_len=1, state_columns=("state",))
+        ep_len, ep_off = cols["ep_len"][()], cols["ep_offset"][()]
+        st = sample_starts(ep_len, ep_off, episodes, starts_seed)
+        order = np.argsort(st.goal_rows)
+        goal_px = np.empty((episodes,) + cols["pixels"].shape[1:], np.uint8)
+        goal_px[order] = cols["pixels"][np.sort(st.goal_rows)]  # h5py needs increasing rows
+        state = cols["state"][()]
+        env_name = f.attrs.get("env", None)
+        image_size = int(f.attrs.get("image_size", cols["pixels"].shape[1]))
+        cols_seen = list_columns(f)
+        extra = {k: cols_seen[k][()] for k in ("target",) if k in cols_seen}
+    return {"starts": st, "start_state": state[st.rows], "goal_state": state[st.goal_rows],
+            "goal_pixels": goal_px, "env": env_name, "image_size": image_size, "extra": extra}
+
+
+def run_episodes(env_name: str, policy, data: dict, seed: int, budget: int = BUDGET,
+                 progress: bool = True, record: int = 0, desc: str = "eval") -> dict:
+    """Run every episode in lockstep with one batched policy call per env step."""
+    n = len(data["start_state"])
+    env_list = [envs.make(env_name, image_size=data["image_size"]) for _ in range(n)]
+    obs = []
+    for i, env in enumerate(env_list):
+        o, _ = env.reset(seed=seed * 100_003 + i)
+        env.set_state(data["start_state"][i])
+        env.set_goal_state(data["goal_state"][i])
+        obs.append(env.render())
+    started = np.array([env.is_success() for env in env_list])
+    success = started.copy()
+    first_success = np.where(started, 0, -1)
+    policy.reset(n, seed=seed)
+    goal = data["goal_pixels"]
+    frames = [[] for _ in range(min(record, n))]
+    policy_seconds = 0.0
+    for t in tqdm(range(budget), desc=desc, disable=not progress, leave=False):
+        px = np.stack(obs)
+        for i in range(len(frames)):
+            frames[i].append(np.concatenate([px[i], goal[i]], axis=1))
+        t0 = time.perf_counter()
+        actions = policy.act(px, goal)
+        policy_seconds += time.perf_counter() - t0
+        obs = []
+        for i, env in enumerate(env_list):
+            o, _, _, _, info = env.step(actions[i])
+            obs.append(o["pixels"])
+            if info["success"] and not success[i]:
+                success[i], first_success[i] = True, t + 1
+    return {"success": success, "started_solved": started, "first_success": first_success,
+            # one episode's env step, amortised over the lockstep batch
+            "ms_per_step": 1000.0 * policy_seconds / (budget * n),
+            "ms_per_lockstep": 1000.0 * policy_seconds / budget,
+            "policy_seconds": policy_seconds, "env_steps": budget, "frames": frames}

@@ -1,0 +1,94 @@
+"""Building blocks: RMSNorm, RoPE on block indices, sinusoidal time embedding."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def rms_norm(x: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """RMSNorm without affine parameters (the AdaLN modulation supplies scale/shift)."""
+    return F.rms_norm(x, (x.shape[-1],), eps=eps)
+
+
+class RotaryEmbedding(nn.Module):
+    """RoPE over the head dimension, indexed by integer block positions (base 1e4)."""
+
+    def __init__(self, head_dim: int, base: float = 1e4):
+        super().__init__()
+        inv = base ** (-torch.arange(0, head_dim, 2, dtype=torch.float32) / head_dim)
+        self.register_buffer("inv_freq", inv, persistent=False)
+
+    def forward(self, x: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """x: (B, H, N, Dh); pos: (N,) or (B, N) block indices."""
+        ang = pos.to(torch.float32)[..., None] * self.inv_freq  # (.., N, Dh/2)
+        if ang.dim() == 3:
+            ang = ang[:, None]  # (B, 1, N, Dh/2)
+        cos, sin = ang.cos().to(x.dtype), ang.sin().to(x.dtype)
+        x1, x2 = x[..., 0::2], x[..., 1::2]
+        out = torch.stack([x1 * cos - x2 * sin, x1 * sin + x2 * cos], dim=-1)
+        return out.flatten(-2)
+
+
+class TimeEmbedding(nn.Module):
+    """tau * 1000 -> [cos, sin] of 128 frequencies -> Linear -> SiLU -> Linear."""
+
+    def __init__(self, width: int, freq_dim: int = 256, max_period: float = 1e4):
+        super().__init__()
+        half = freq_dim // 2
+        freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32) / half)
+        self.register_buffer("freqs", freqs, persistent=False)
+        self.mlp = nn.Sequential(nn.Linear(freq_dim, width), nn.SiLU(), nn.Linear(width, width))
+
+    def forward(self, tau: torch.Tensor) -> torch.Tensor:
+        ang = (tau.float() * 1000.0)[..., None] * self.freqs
+        return self.mlp(torch.cat([ang.cos(), ang.sin()], dim=-1))
+
+
+def mlp_bn_head(width: int, hidden: int, out: int, zero_last: bool) -> nn.Sequential:
+    """MLP with BatchNorm1d over all tokens: the projector and the state head."""
+    last = nn.Linear(hidden, out)
+    if zero_last:
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+    return nn.Sequential(nn.Linear(width, hidden), TokenBatchNorm(hidden), nn.GELU(), last)
+
+
+class TokenBatchNorm(nn.BatchNorm1d):
+    """BatchNorm1d over every leading dimension: (..., C) -> (..., C).
+
+    Under torch.distributed the batch statistics are those of the global batch
+    (summed across ranks with gradient), so data-parallel training computes the
+    same function as one process on the whole batch.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape
+        x2 = x.reshape(-1, shape[-1])
+        if not (self.training and _world_size() > 1):
+            return super().forward(x2).reshape(shape)
+        from torch.distributed.nn.functional import all_reduce
+
+        xf = x2.float()
+        n = torch.tensor([float(len(xf))], device=x.device)
+        stats = all_reduce(torch.cat([xf.sum(0), (xf * xf).sum(0), n]))
+        C = shape[-1]
+        N = stats[-1]
+        mean = stats[:C] / N
+        var = (stats[C:2 * C] / N - mean * mean).clamp_min(0)
+        with torch.no_grad():
+            m = self.momentum
+            self.running_mean.mul_(1 - m).add_(m * mean)
+            self.running_var.mul_(1 - m).add_(m * var * N / (N - 1).clamp_min(1))
+            self.num_batches_tracked += 1
+        y = (xf - mean) / torch.sqrt(var + self.eps) * self.weight + self.bias
+        return y.to(x.dtype).reshape(shape)
+
+
+def _world_size() -> int:
+    import torch.distributed as dist
+
+    return dist.get_world_size() if dist.is_available() and dist.is_initialized() else 1

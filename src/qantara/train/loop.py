@@ -1,0 +1,207 @@
+"""The training loop: config, data, model, optimiser, loop. Data-parallel under torchrun.
+
+Every random draw of step s comes from a generator seeded by (seed, s) and is
+made for the global batch, so a resumed run repeats the losses of an
+uninterrupted one and N ranks compute the same update as one process.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from .. import checkpoint
+from ..config import Config
+from ..data.clips import ClipDataset
+from ..model.world_model import WorldModel
+from .objective import decoder_loss, predictor_loss, sigreg_loss
+
+
+class TrainingDiverged(RuntimeError):
+    pass
+
+
+def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
+    """Linear warmup from 0 over warmup_frac of the run, then cosine to 0."""
+    warm = max(1, int(round(warmup_frac * total)))
+    if step < warm:
+        return peak * step / warm
+    p = (step - warm) / max(1, total - warm)
+    return peak * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
+
+
+def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray:
+    """Global batch of step `step`: consecutive slices of per-epoch permutations."""
+    start = step * global_batch
+    out = []
+    while len(out) < global_batch:
+        epoch, pos = divmod(start + len(out), n)
+        perm = np.random.default_rng([seed, epoch]).permutation(n)
+        out.extend(perm[pos:pos + global_batch - len(out)].tolist())
+    return np.asarray(out)
+
+
+def step_generator(seed: int, step: int) -> torch.Generator:
+    return torch.Generator().manual_seed(seed * 1_000_003 + step)
+
+
+def _dist_info() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def compute_losses(model, batch: dict, cfg: Config, g: torch.Generator, global_batch: int,
+                   row_offset: int, world: int) -> dict[str, torch.Tensor]:
+    """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
+
+    Under data parallelism the terms are scaled so that the mean of the ranks' gradients
+    equals the gradient of the global-batch loss.
+    """
+    module = model.module if hasattr(model, "module") else model
+    ocfg = cfg.objective
+    z = model(batch["pixels"]) if hasattr(model, "module") else module.encode(batch["pixels"])
+    out = predictor_loss(module.predictor, z, batch["action"], ocfg, g,
+                         global_batch=global_batch, row_offset=row_offset, world=world)
+    z_all = z
+    if world > 1:
+        from torch.distributed.nn.functional import all_gather
+
+        z_all = torch.cat(all_gather(z.contiguous()), 0)
+    sig = sigreg_loss(z_all, ocfg, g)
+    loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
+    terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
+    if module.decoder is not None:
+        fwd = out["forward_z_hat"]
+        if fwd is not None:
+            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
+            loss = loss + ocfg.w_decoder * dec
+            terms["decoder"] = dec
+    terms["loss"] = loss
+    return terms
+
+
+class _EncodeWrapper(torch.nn.Module):
+    """DDP wraps one forward: the encoder call, so gradient sync sees every parameter."""
+
+    def __init__(self, model: WorldModel):
+        super().__init__()
+        self.module = model
+
+    def forward(self, pixels):
+        return self.module.encode(pixels)
+
+
+def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
+          resume: bool = False, progress: bool = True, stop_after: int | None = None,
+          device: str | None = None) -> dict:
+    """Train on one dataset file; returns a summary. `stop_after` ends early (tests, demos)."""
+    rank, world = _dist_info()
+    device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and world > 1:
+        torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", rank)))
+    tc = cfg.train
+    ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip)
+    cfg.with_action_dim(ds.action_dim).validate()
+    if ds.image_shape[0] != cfg.encoder.image_size:
+        print(f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
+              f"{cfg.encoder.image_size} px")
+    if tc.batch_size % world:
+        raise ValueError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
+    total = tc.steps or max(1, int(math.ceil(tc.epochs * len(ds) / tc.batch_size)))
+    torch.manual_seed(tc.seed)
+    model = WorldModel(cfg).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    out_dir = Path(out_dir)
+    start = 0
+    if resume and (out_dir / "latest").exists():
+        loaded, _, _, doc = checkpoint.load(out_dir, map_location=device)
+        model.load_state_dict(loaded.state_dict())
+        checkpoint.load_optimizer(out_dir, opt)
+        start = int(doc["step"])
+        if rank == 0:
+            print(f"resuming from {doc['folder']} at step {start}")
+    net = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        net = DDP(_EncodeWrapper(model), find_unused_parameters=False)
+    local_b = tc.batch_size // world
+    metrics_path = out_dir / "metrics.csv"
+    writer = tb = None
+    if rank == 0:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        new_file = not metrics_path.exists() or start == 0
+        if start == 0 and metrics_path.exists():
+            metrics_path.unlink()
+        fcsv = open(metrics_path, "a", newline="")
+        writer = csv.writer(fcsv)
+        if new_file:
+            writer.writerow(["step", "loss", "loss_z", "loss_a", "sigreg", "lr", "seconds"])
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            tb = SummaryWriter(str(out_dir / "tb"))
+        except ImportError:  # tensorboard is optional at run time
+            tb = None
+    autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device == "cuda"
+                else torch.autocast("cpu", enabled=False))
+    end = total if stop_after is None else min(total, start + stop_after)
+    bar = tqdm(range(start, end), initial=start, total=total, desc="train",
+               disable=not progress or rank != 0, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    last = {}
+    model.train()
+    for step in bar:
+        lr = lr_at(step, total, tc.lr, tc.warmup_frac)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        idx = batch_indices(step, tc.batch_size, len(ds), tc.seed)
+        idx = idx[rank * local_b:(rank + 1) * local_b]
+        batch = {k: v.to(device, non_blocking=True) for k, v in ds.batch(idx).items()}
+        g = step_generator(tc.seed, step)
+        torch.manual_seed(tc.seed * 7919 + step * 31 + rank)  # dropout
+        with autocast:
+            terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
+        loss = terms["loss"]
+        if not torch.isfinite(loss):
+            msg = (f"loss became {loss.item()} at step {step} (terms: "
+                   f"{ {k: float(v) for k, v in terms.items()} }); the last good checkpoint "
+                   f"is kept in {out_dir}")
+            raise TrainingDiverged(msg)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        opt.step()
+        done = step + 1
+        last = {k: float(v.detach()) for k, v in terms.items()}
+        if rank == 0 and (done % tc.log_every == 0 or done == end):
+            el = time.perf_counter() - t0
+            writer.writerow([done, last["loss"], last["loss_z"], last["loss_a"], last["sigreg"],
+                             lr, round(el, 2)])
+            fcsv.flush()
+            if tb is not None:
+                for k, v in last.items():
+                    tb.add_scalar(f"train/{k}", v, done)
+                tb.add_scalar("train/lr", lr, done)
+            bar.set_postfix(loss=f"{last['loss']:.3f}", z=f"{last['loss_z']:.3f}",
+                            a=f"{last['loss_a']:.3f}", sig=f"{last['sigreg']:.2f}")
+        if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
+            checkpoint.save(out_dir, model, cfg, ds.normaliser, done, opt,
+                            meta={"data": str(data_path), "total_steps": total,
+                                  "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()}})
+    bar.close()
+    if rank == 0:
+        fcsv.close()
+        if tb is not None:
+            tb.close()
+    return {"steps": end, "total_steps": total, "seconds": time.perf_counter() - t0,
+            "last": last, "out": str(out_dir)}
