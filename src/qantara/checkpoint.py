@@ -30,8 +30,10 @@ def resolve(path: str | os.PathLike) -> Path:
     if (p / "latest").exists():
         p = p / (p / "latest").read_text().strip()
     if not (p / "model.safetensors").exists() or not (p / "config.json").exists():
-        raise CheckpointError(f"{path}: no checkpoint here (need model.safetensors + config.json "
-                              f"or a run directory with a 'latest' file)")
+        raise CheckpointError(
+            f"{path}: no checkpoint here (need model.safetensors + config.json "
+            f"or a run directory with a 'latest' file)"
+        )
     return p
 
 
@@ -53,9 +55,16 @@ def _load_optim(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) ->
     opt.load_state_dict(sd)
 
 
-def save(run_dir: str | os.PathLike, model: torch.nn.Module, cfg: Config, normaliser: Normaliser,
-         step: int, optimizer: torch.optim.Optimizer | None = None, meta: dict | None = None,
-         keep: int = 2) -> Path:
+def save(
+    run_dir: str | os.PathLike,
+    model: torch.nn.Module,
+    cfg: Config,
+    normaliser: Normaliser,
+    step: int,
+    optimizer: torch.optim.Optimizer | None = None,
+    meta: dict | None = None,
+    keep: int = 2,
+) -> Path:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     name = f"step_{step:07d}"
@@ -65,10 +74,16 @@ def save(run_dir: str | os.PathLike, model: torch.nn.Module, cfg: Config, normal
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     save_file(state, tmp / "model.safetensors")
     if optimizer is not None:
-        save_file({k: v.cpu().contiguous() for k, v in _optim_tensors(optimizer).items()},
-                  tmp / "optim.safetensors")
-    doc = {"config": cfg.to_json(), "normaliser": normaliser.to_json(), "step": step,
-           "meta": meta or {}}
+        save_file(
+            {k: v.cpu().contiguous() for k, v in _optim_tensors(optimizer).items()},
+            tmp / "optim.safetensors",
+        )
+    doc = {
+        "config": cfg.to_json(),
+        "normaliser": normaliser.to_json(),
+        "step": step,
+        "meta": meta or {},
+    }
     (tmp / "config.json").write_text(json.dumps(doc, indent=1))
     final = run_dir / name
     shutil.rmtree(final, ignore_errors=True)
@@ -77,7 +92,7 @@ def save(run_dir: str | os.PathLike, model: torch.nn.Module, cfg: Config, normal
     latest_tmp.write_text(name)
     os.replace(latest_tmp, run_dir / "latest")
     old = sorted(p for p in run_dir.glob("step_*") if p.is_dir() and p.name != name)
-    for p in old[:-(keep - 1)] if keep > 1 else old:
+    for p in old[: -(keep - 1)] if keep > 1 else old:
         shutil.rmtree(p, ignore_errors=True)
     return final
 
@@ -97,8 +112,10 @@ def load(path: str | os.PathLike, map_location: str = "cpu"):
     state = load_file(folder / "model.safetensors", device=map_location)
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
-        raise CheckpointError(f"{folder}: weights do not match the config (missing {missing[:3]}, "
-                              f"unexpected {unexpected[:3]})")
+        raise CheckpointError(
+            f"{folder}: weights do not match the config (missing {missing[:3]}, "
+            f"unexpected {unexpected[:3]})"
+        )
     model.eval()
     doc["folder"] = str(folder)
     return model, cfg, norm, doc

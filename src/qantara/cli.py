@@ -25,10 +25,19 @@ def _write_json(path: str | Path, doc: dict) -> None:
 def cmd_collect(args) -> int:
     from .data.collect import collect
 
-    stats = collect(args.env, args.episodes, args.out, seed=args.seed, workers=args.workers,
-                    image_size=args.image_size, max_steps=args.max_steps)
-    print(f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
-          f"{stats['seconds']:.1f} s ({stats['env_steps_per_s']:.0f} steps/s)")
+    stats = collect(
+        args.env,
+        args.episodes,
+        args.out,
+        seed=args.seed,
+        workers=args.workers,
+        image_size=args.image_size,
+        max_steps=args.max_steps,
+    )
+    print(
+        f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
+        f"{stats['seconds']:.1f} s ({stats['env_steps_per_s']:.0f} steps/s)"
+    )
     if args.results:
         _write_json(args.results, {"command": _command_line(), **stats})
     return 0

@@ -75,19 +75,27 @@ class Config:
     def validate(self) -> Config:
         bad = [m for m in self.objective.modes if m not in EDGES]
         if bad or not self.objective.modes:
-            raise ValueError(f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
-                             f"got {self.objective.modes}")
+            raise ValueError(
+                f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
+                f"got {self.objective.modes}"
+            )
         if self.objective.chain not in ("cumprod", "independent"):
-            raise ValueError(f"objective.chain must be 'cumprod' or 'independent', "
-                             f"got {self.objective.chain!r}")
+            raise ValueError(
+                f"objective.chain must be 'cumprod' or 'independent', got {self.objective.chain!r}"
+            )
         if self.predictor.latent_dim != self.encoder.latent_dim:
             raise ValueError("predictor.latent_dim must equal encoder.latent_dim")
         if self.predictor.action_dim != self.frameskip * self.raw_action_dim:
-            raise ValueError(f"predictor.action_dim ({self.predictor.action_dim}) must be "
-                             f"frameskip x raw_action_dim = {self.frameskip * self.raw_action_dim}")
-        for name, v in [("num_frames", self.num_frames), ("frameskip", self.frameskip),
-                        ("train.batch_size", self.train.batch_size),
-                        ("plan.elites", self.plan.elites)]:
+            raise ValueError(
+                f"predictor.action_dim ({self.predictor.action_dim}) must be "
+                f"frameskip x raw_action_dim = {self.frameskip * self.raw_action_dim}"
+            )
+        for name, v in [
+            ("num_frames", self.num_frames),
+            ("frameskip", self.frameskip),
+            ("train.batch_size", self.train.batch_size),
+            ("plan.elites", self.plan.elites),
+        ]:
             if v < 1:
                 raise ValueError(f"{name} must be >= 1, got {v}")
         if self.plan.elites > self.plan.candidates:
@@ -132,10 +140,16 @@ def preset(name: str) -> Config:
         D = 64
         cfg = Config(
             preset="cpu",
-            encoder=EncoderConfig(kind="cnn", image_size=64, cnn_channels=(16, 32, 64, 128),
-                                  latent_dim=D, projector_hidden=512),
-            predictor=PredictorConfig(latent_dim=D, width=128, depth=4, heads=4, head_dim=32,
-                                      mlp_dim=512, head_hidden=512),
+            encoder=EncoderConfig(
+                kind="cnn",
+                image_size=64,
+                cnn_channels=(16, 32, 64, 128),
+                latent_dim=D,
+                projector_hidden=512,
+            ),
+            predictor=PredictorConfig(
+                latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
+            ),
             objective=ObjectiveConfig(sigreg_projections=256),
             train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
             plan=PlanConfig(state_steps=2),
@@ -145,7 +159,7 @@ def preset(name: str) -> Config:
 
 
 def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
-    """`section.key=value` strings (e.g. `objective.gamma=0.5`, `objective.modes=forward,policy`)."""
+    """Apply `section.key=value` strings, e.g. `objective.modes=forward,policy`."""
     for item in overrides:
         if "=" not in item:
             raise ValueError(f"override {item!r} must look like section.key=value")
@@ -156,8 +170,9 @@ def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
                 raise ValueError(f"override {item!r}: no config section {p!r}")
             obj = getattr(obj, p)
         name = parts[-1]
-        if not dataclasses.is_dataclass(obj) or name not in {f.name for f in
-                                                            dataclasses.fields(obj)}:
+        if not dataclasses.is_dataclass(obj) or name not in {
+            f.name for f in dataclasses.fields(obj)
+        }:
             raise ValueError(f"override {item!r}: unknown key {key!r}")
         t = typing.get_type_hints(type(obj))[name]
         setattr(obj, name, _parse(raw, t, item))

@@ -17,8 +17,13 @@ from .eval.plots import plot_losses, plot_success
 from .train.loop import train
 
 
-def demo(out: str = "runs/demo", episodes: int = 400, steps: int = 1200,
-         eval_episodes: int = 20, seed: int = 11) -> dict:
+def demo(
+    out: str = "runs/demo",
+    episodes: int = 400,
+    steps: int = 1200,
+    eval_episodes: int = 20,
+    seed: int = 11,
+) -> dict:
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -35,8 +40,14 @@ def demo(out: str = "runs/demo", episodes: int = 400, steps: int = 1200,
     train(data, cfg, run, resume=True)
     plot_losses(run / "metrics.csv", out_dir / "losses.png", "Qantara cpu preset, Two-Room")
     print(f"[3/3] evaluating cem, bc, video_inverse on {eval_episodes} episodes")
-    res = evaluate(run, data, ["cem", "bc", "video_inverse"], episodes=eval_episodes,
-                   seeds=(0,), gif=str(out_dir / "episodes.gif"))
+    res = evaluate(
+        run,
+        data,
+        ["cem", "bc", "video_inverse"],
+        episodes=eval_episodes,
+        seeds=(0,),
+        gif=str(out_dir / "episodes.gif"),
+    )
     res["command"] = "qantara demo"
     res["minutes"] = (time.perf_counter() - t0) / 60
     save_result(out_dir / "eval.json", res)

@@ -53,13 +53,17 @@ class Normaliser:
         return x * self.std[name] + self.mean[name]
 
     def to_json(self) -> dict:
-        return {"mean": {k: v.tolist() for k, v in self.mean.items()},
-                "std": {k: v.tolist() for k, v in self.std.items()}}
+        return {
+            "mean": {k: v.tolist() for k, v in self.mean.items()},
+            "std": {k: v.tolist() for k, v in self.std.items()},
+        }
 
     @classmethod
     def from_json(cls, d: dict) -> Normaliser:
-        return cls({k: np.asarray(v, np.float32) for k, v in d["mean"].items()},
-                   {k: np.asarray(v, np.float32) for k, v in d["std"].items()})
+        return cls(
+            {k: np.asarray(v, np.float32) for k, v in d["mean"].items()},
+            {k: np.asarray(v, np.float32) for k, v in d["std"].items()},
+        )
 
 
 def stats_path(data_path: str | os.PathLike) -> Path:
@@ -75,14 +79,21 @@ class ClipDataset(torch.utils.data.Dataset):
     Items: pixels (T, H, W, 3) uint8, action (T-1, fs*A) float32 normalised.
     """
 
-    def __init__(self, path: str | os.PathLike, num_frames: int = 4, frameskip: int = 5,
-                 max_memory_bytes: int = 3 * 2**30, normaliser: Normaliser | None = None):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        num_frames: int = 4,
+        frameskip: int = 5,
+        max_memory_bytes: int = 3 * 2**30,
+        normaliser: Normaliser | None = None,
+    ):
         self.path = Path(path)
         if not self.path.exists():
             raise DatasetError(f"{self.path}: no such file")
         if num_frames < 2 or frameskip < 1:
-            raise ValueError(f"need num_frames >= 2 and frameskip >= 1, got "
-                             f"{num_frames}, {frameskip}")
+            raise ValueError(
+                f"need num_frames >= 2 and frameskip >= 1, got {num_frames}, {frameskip}"
+            )
         self.T, self.fs = num_frames, frameskip
         self.span = (num_frames - 1) * frameskip + 1  # rows a clip touches
         with h5py.File(self.path, "r") as f:
@@ -138,8 +149,10 @@ class ClipDataset(torch.utils.data.Dataset):
         frame_rows = s[:, None] + self.fs * np.arange(self.T)[None]
         act_rows = s[:, None] + np.arange((self.T - 1) * self.fs)[None]
         action = self.action[act_rows].reshape(len(s), self.T - 1, self.fs * self.action_dim)
-        return {"pixels": torch.from_numpy(self._pixel_rows(frame_rows)),
-                "action": torch.from_numpy(action)}
+        return {
+            "pixels": torch.from_numpy(self._pixel_rows(frame_rows)),
+            "action": torch.from_numpy(action),
+        }
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         b = self.batch([i])

@@ -36,9 +36,16 @@ def _run(job: tuple[int, int]) -> dict:
     return envs.spec(env_name).run_episode(_worker_env, rng, max_steps)
 
 
-def collect(env_name: str, episodes: int, out: str | os.PathLike, seed: int = 0,
-            workers: int = 2, image_size: int = 64, max_steps: int = 200,
-            progress: bool = True) -> dict:
+def collect(
+    env_name: str,
+    episodes: int,
+    out: str | os.PathLike,
+    seed: int = 0,
+    workers: int = 2,
+    image_size: int = 64,
+    max_steps: int = 200,
+    progress: bool = True,
+) -> dict:
     """Generate `episodes` episodes with the env's collector; returns summary stats."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -46,8 +53,13 @@ def collect(env_name: str, episodes: int, out: str | os.PathLike, seed: int = 0,
         raise ValueError(f"workers must be >= 1, got {workers}")
     spec = envs.spec(env_name)
     env_kwargs = {"image_size": image_size}
-    attrs = {"env": env_name, "seed": seed, "image_size": image_size,
-             "collector": spec.description, "env_kwargs": json.dumps(env_kwargs)}
+    attrs = {
+        "env": env_name,
+        "seed": seed,
+        "image_size": image_size,
+        "collector": spec.description,
+        "env_kwargs": json.dumps(env_kwargs),
+    }
     jobs = [(seed, i) for i in range(episodes)]
     t0 = time.perf_counter()
     steps = 0
@@ -71,6 +83,13 @@ def collect(env_name: str, episodes: int, out: str | os.PathLike, seed: int = 0,
                 pool.terminate()
             bar.close()
     dt = time.perf_counter() - t0
-    return {"env": env_name, "episodes": episodes, "env_steps": steps, "seconds": dt,
-            "env_steps_per_s": steps / dt, "workers": workers, "image_size": image_size,
-            "path": str(Path(out))}
+    return {
+        "env": env_name,
+        "episodes": episodes,
+        "env_steps": steps,
+        "seconds": dt,
+        "env_steps_per_s": steps / dt,
+        "workers": workers,
+        "image_size": image_size,
+        "path": str(Path(out)),
+    }

@@ -59,8 +59,15 @@ class EpisodeWriter:
             chunks = (min(self.chunk_rows, 16),) + arr.shape[1:]
         else:
             chunks = (1024,) + arr.shape[1:]
-        self.f.create_dataset(name, shape=shape, maxshape=(None,) + arr.shape[1:],
-                              dtype=arr.dtype, chunks=chunks, track_times=False, **kw)
+        self.f.create_dataset(
+            name,
+            shape=shape,
+            maxshape=(None,) + arr.shape[1:],
+            dtype=arr.dtype,
+            chunks=chunks,
+            track_times=False,
+            **kw,
+        )
 
     def append(self, episode: dict[str, np.ndarray]) -> None:
         n = len(episode["action"])
@@ -70,13 +77,15 @@ class EpisodeWriter:
         for name, arr in episode.items():
             arr = np.asarray(arr)
             if len(arr) != n:
-                raise DatasetError(f"{self.path}: column {name!r} has {len(arr)} rows, "
-                                   f"action has {n} (episode {len(self.ep_len)})")
+                raise DatasetError(
+                    f"{self.path}: column {name!r} has {len(arr)} rows, "
+                    f"action has {n} (episode {len(self.ep_len)})"
+                )
             if name not in self.f:
                 self._create(name, arr)
             d = self.f[name]
             d.resize(self.rows + n, axis=0)
-            d[self.rows:] = arr
+            d[self.rows :] = arr
         self.ep_len.append(n)
         self.ep_offset.append(self.rows)
         self.rows += n
@@ -84,10 +93,12 @@ class EpisodeWriter:
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc_type is None:
-                self.f.create_dataset("ep_len", data=np.asarray(self.ep_len, np.int32),
-                                      track_times=False)
-                self.f.create_dataset("ep_offset", data=np.asarray(self.ep_offset, np.int64),
-                                      track_times=False)
+                self.f.create_dataset(
+                    "ep_len", data=np.asarray(self.ep_len, np.int32), track_times=False
+                )
+                self.f.create_dataset(
+                    "ep_offset", data=np.asarray(self.ep_offset, np.int64), track_times=False
+                )
             self.f.close()
             if exc_type is None:
                 os.replace(self.tmp, self.path)
@@ -113,8 +124,9 @@ def list_columns(f: h5py.File) -> dict[str, h5py.Dataset]:
     return out
 
 
-def validate(path: str | os.PathLike, f: h5py.File, min_len: int = 1,
-             state_columns: tuple[str, ...] = ()) -> dict[str, h5py.Dataset]:
+def validate(
+    path: str | os.PathLike, f: h5py.File, min_len: int = 1, state_columns: tuple[str, ...] = ()
+) -> dict[str, h5py.Dataset]:
     """Check the layout; return the columns. Raises DatasetError naming what is wrong."""
     cols = list_columns(f)
     for need in ("ep_len", "ep_offset", "pixels", "action", *state_columns):
@@ -126,23 +138,29 @@ def validate(path: str | os.PathLike, f: h5py.File, min_len: int = 1,
         raise DatasetError(f"{path}: ep_len has {len(ep_len)} entries, ep_offset {len(ep_off)}")
     n = cols["action"].shape[0]
     if ep_len.sum() != n:
-        raise DatasetError(f"{path}: ep_len sums to {ep_len.sum()} rows but column 'action' "
-                           f"has {n} rows")
+        raise DatasetError(
+            f"{path}: ep_len sums to {ep_len.sum()} rows but column 'action' has {n} rows"
+        )
     expect = np.concatenate([[0], np.cumsum(ep_len)[:-1]])
     bad = np.flatnonzero(ep_off != expect)
     if bad.size:
         e = int(bad[0])
-        raise DatasetError(f"{path}: ep_offset[{e}] = {ep_off[e]} disagrees with ep_len "
-                           f"(episode {e} should start at row {expect[e]})")
+        raise DatasetError(
+            f"{path}: ep_offset[{e}] = {ep_off[e]} disagrees with ep_len "
+            f"(episode {e} should start at row {expect[e]})"
+        )
     short = np.flatnonzero(ep_len < min_len)
     if short.size:
         e = int(short[0])
-        raise DatasetError(f"{path}: episode {e} (rows {ep_off[e]}..{ep_off[e] + ep_len[e] - 1}) "
-                           f"has {ep_len[e]} steps, shorter than one clip ({min_len} steps)")
+        raise DatasetError(
+            f"{path}: episode {e} (rows {ep_off[e]}..{ep_off[e] + ep_len[e] - 1}) "
+            f"has {ep_len[e]} steps, shorter than one clip ({min_len} steps)"
+        )
     px = cols["pixels"]
     if px.dtype != np.uint8 or px.ndim != 4 or px.shape[-1] != 3:
-        raise DatasetError(f"{path}: column 'pixels' must be (N, H, W, 3) uint8, "
-                           f"got {px.shape} {px.dtype}")
+        raise DatasetError(
+            f"{path}: column 'pixels' must be (N, H, W, 3) uint8, got {px.shape} {px.dtype}"
+        )
     for name, d in cols.items():
         if name in PER_EPISODE:
             continue
@@ -150,8 +168,9 @@ def validate(path: str | os.PathLike, f: h5py.File, min_len: int = 1,
             raise DatasetError(f"{path}: column {name!r} has {d.shape[0]} rows, expected {n}")
     act = cols["action"]
     if act.ndim != 2 or not np.issubdtype(act.dtype, np.floating):
-        raise DatasetError(f"{path}: column 'action' must be (N, A) float, got "
-                           f"{act.shape} {act.dtype}")
+        raise DatasetError(
+            f"{path}: column 'action' must be (N, A) float, got {act.shape} {act.dtype}"
+        )
     a = np.asarray(act[()])
     nan_rows = np.isnan(a).any(axis=1)
     last = ep_off + ep_len - 1
@@ -159,8 +178,10 @@ def validate(path: str | os.PathLike, f: h5py.File, min_len: int = 1,
     if nan_rows.any():
         r = int(np.flatnonzero(nan_rows)[0])
         e = int(np.searchsorted(ep_off, r, side="right") - 1)
-        raise DatasetError(f"{path}: column 'action' is NaN at row {r} (episode {e}, step "
-                           f"{r - ep_off[e]}), inside the episode")
+        raise DatasetError(
+            f"{path}: column 'action' is NaN at row {r} (episode {e}, step "
+            f"{r - ep_off[e]}), inside the episode"
+        )
     for name in state_columns:
         v = np.asarray(cols[name][()])
         if not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
@@ -179,8 +200,10 @@ def describe(path: str | os.PathLike) -> str:
         lines = [f"{path}"]
         if "ep_len" in cols:
             ep_len = cols["ep_len"][()]
-            lines.append(f"  episodes: {len(ep_len)}   rows: {int(ep_len.sum())}   "
-                         f"length min/mean/max: {ep_len.min()}/{ep_len.mean():.1f}/{ep_len.max()}")
+            lines.append(
+                f"  episodes: {len(ep_len)}   rows: {int(ep_len.sum())}   "
+                f"length min/mean/max: {ep_len.min()}/{ep_len.mean():.1f}/{ep_len.max()}"
+            )
         for k, v in f.attrs.items():
             lines.append(f"  attr {k}: {v}")
         for name, d in cols.items():

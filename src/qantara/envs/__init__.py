@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class EnvSpec:
@@ -57,5 +55,12 @@ def _tworoom_episode(env, rng, max_steps):
     return collect_episode(env, rng, max_steps)
 
 
-register(EnvSpec("tworoom", _make_tworoom, _tworoom_episode, 2,
-                 "PLDM Two-Room navigation, noisy door-then-target expert"))
+register(
+    EnvSpec(
+        "tworoom",
+        _make_tworoom,
+        _tworoom_episode,
+        2,
+        "PLDM Two-Room navigation, noisy door-then-target expert",
+    )
+)

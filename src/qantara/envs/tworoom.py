@@ -206,8 +206,14 @@ class TwoRoomExpert:
     scaled by N(1, 0.4) clipped to [0.2, 1.8], as in PLDM.
     """
 
-    def __init__(self, env: TwoRoomEnv, rng: np.random.Generator, speed: float = 0.55,
-                 angle_noise: float = 0.2, length_noise: float = 0.4):
+    def __init__(
+        self,
+        env: TwoRoomEnv,
+        rng: np.random.Generator,
+        speed: float = 0.55,
+        angle_noise: float = 0.2,
+        length_noise: float = 0.4,
+    ):
         self.env, self.rng = env, rng
         self.speed, self.angle_noise, self.length_noise = speed, angle_noise, length_noise
 
@@ -243,8 +249,9 @@ def collect_episode(env: TwoRoomEnv, rng: np.random.Generator, max_steps: int = 
     """
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     expert = TwoRoomExpert(env, rng)
-    rows: dict[str, list] = {k: [] for k in ("pixels", "action", "proprio", "state", "target",
-                                             "reached")}
+    rows: dict[str, list] = {
+        k: [] for k in ("pixels", "action", "proprio", "state", "target", "reached")
+    }
 
     def record(o, reached):
         rows["pixels"].append(o["pixels"])

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
-from pathlib import Path
 
 
 def _command_line() -> str:
@@ -19,11 +17,20 @@ def cmd_eval(args) -> int:
     plan = {}
     for item in args.plan:
         k, v = item.split("=", 1)
-        plan[k] = type(getattr(__import__("qantara.config", fromlist=["PlanConfig"])
-                               .PlanConfig(), k))(v)
+        plan[k] = type(
+            getattr(__import__("qantara.config", fromlist=["PlanConfig"]).PlanConfig(), k)
+        )(v)
     seeds = tuple(range(args.seed, args.seed + args.eval_seeds))
-    res = evaluate(args.checkpoint, args.data, names, episodes=args.episodes, seeds=seeds,
-                   cached=not args.full_recompute, gif=args.gif, plan_overrides=plan)
+    res = evaluate(
+        args.checkpoint,
+        args.data,
+        names,
+        episodes=args.episodes,
+        seeds=seeds,
+        cached=not args.full_recompute,
+        gif=args.gif,
+        plan_overrides=plan,
+    )
     res["command"] = _command_line()
     print(markdown_table(res))
     if args.out:
@@ -59,5 +66,3 @@ def add_commands(sub) -> None:
     d.add_argument("--steps", type=int, default=1200)
     d.add_argument("--eval-episodes", type=int, default=20)
     d.set_defaults(fn=cmd_demo)
-
-

@@ -13,16 +13,30 @@ from ..infer.policy import PARADIGMS, Policy
 from .protocol import load_eval_data, run_episodes
 
 
-def evaluate(ckpt: str | os.PathLike, data_path: str | os.PathLike, paradigms: list[str],
-             episodes: int = 50, seeds: tuple[int, ...] = (0,), env_name: str | None = None,
-             cached: bool = True, progress: bool = True, gif: str | None = None,
-             plan_overrides: dict | None = None, device: str = "cpu") -> dict:
+def evaluate(
+    ckpt: str | os.PathLike,
+    data_path: str | os.PathLike,
+    paradigms: list[str],
+    episodes: int = 50,
+    seeds: tuple[int, ...] = (0,),
+    env_name: str | None = None,
+    cached: bool = True,
+    progress: bool = True,
+    gif: str | None = None,
+    plan_overrides: dict | None = None,
+    device: str = "cpu",
+) -> dict:
     """Success rate, starts already solved and latency per paradigm, over eval seeds."""
     model, cfg, norm, doc = checkpoint.load(ckpt, map_location=device)
     for k, v in (plan_overrides or {}).items():
         setattr(cfg.plan, k, v)
-    out: dict = {"checkpoint": doc["folder"], "data": str(data_path), "episodes_per_seed":
-                 episodes, "eval_seeds": list(seeds), "paradigms": {}}
+    out: dict = {
+        "checkpoint": doc["folder"],
+        "data": str(data_path),
+        "episodes_per_seed": episodes,
+        "eval_seeds": list(seeds),
+        "paradigms": {},
+    }
     for name in paradigms:
         if name not in PARADIGMS:
             raise ValueError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
@@ -33,11 +47,25 @@ def evaluate(ckpt: str | os.PathLike, data_path: str | os.PathLike, paradigms: l
             data = load_eval_data(data_path, starts_seed=seed, episodes=episodes)
             env = env_name or data["env"]
             probe = envs.make(env, image_size=data["image_size"])
-            policy = Policy(model, cfg, norm, name, probe.action_space.low,
-                            probe.action_space.high, device=device, cached=cached)
-            r = run_episodes(env, policy, data, seed=seed, progress=progress,
-                             record=3 if gif and seed == seeds[0] else 0,
-                             desc=f"{name} seed {seed}")
+            policy = Policy(
+                model,
+                cfg,
+                norm,
+                name,
+                probe.action_space.low,
+                probe.action_space.high,
+                device=device,
+                cached=cached,
+            )
+            r = run_episodes(
+                env,
+                policy,
+                data,
+                seed=seed,
+                progress=progress,
+                record=3 if gif and seed == seeds[0] else 0,
+                desc=f"{name} seed {seed}",
+            )
             per_seed.append(100.0 * r["success"].mean())
             started.append(int(r["started_solved"].sum()))
             ms.append(r["ms_per_step"])
@@ -53,16 +81,18 @@ def evaluate(ckpt: str | os.PathLike, data_path: str | os.PathLike, paradigms: l
             "ms_per_step": float(np.mean(ms)),
         }
     if len(paradigms) > 1 and "cem" in paradigms and "bc" in paradigms:
-        out["latency_ratio_cem_over_bc"] = (out["paradigms"]["cem"]["ms_per_step"]
-                                            / out["paradigms"]["bc"]["ms_per_step"])
+        out["latency_ratio_cem_over_bc"] = (
+            out["paradigms"]["cem"]["ms_per_step"] / out["paradigms"]["bc"]["ms_per_step"]
+        )
     if gif and gif_frames:
         write_gif(gif, gif_frames)
         out["gif"] = gif
     return out
 
 
-def write_gif(path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[np.ndarray]]],
-              scale: int = 3) -> None:
+def write_gif(
+    path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[np.ndarray]]], scale: int = 3
+) -> None:
     """Rows = paradigms, columns = recorded episodes; each tile is observation | goal."""
     import imageio.v2 as imageio
 
@@ -78,14 +108,19 @@ def write_gif(path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[n
 
 
 def markdown_table(result: dict) -> str:
-    lines = ["| paradigm | SR (%) | std over seeds | episodes | started solved | ms / env step |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| paradigm | SR (%) | std over seeds | episodes | started solved | ms / env step |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in result["paradigms"].items():
-        lines.append(f"| {name} | {r['success_rate']:.1f} | {r['success_rate_std']:.1f} | "
-                     f"{r['episodes']} | {r['started_solved']} | {r['ms_per_step']:.2f} |")
+        lines.append(
+            f"| {name} | {r['success_rate']:.1f} | {r['success_rate_std']:.1f} | "
+            f"{r['episodes']} | {r['started_solved']} | {r['ms_per_step']:.2f} |"
+        )
     if "latency_ratio_cem_over_bc" in result:
-        lines.append(f"\nLatency ratio CEM / BC per env step: "
-                     f"{result['latency_ratio_cem_over_bc']:.1f}x")
+        lines.append(
+            f"\nLatency ratio CEM / BC per env step: {result['latency_ratio_cem_over_bc']:.1f}x"
+        )
     return "\n".join(lines)
 
 

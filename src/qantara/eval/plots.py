@@ -7,8 +7,9 @@ import os
 from pathlib import Path
 
 
-def plot_losses(metrics_csv: str | os.PathLike, out_png: str | os.PathLike,
-                title: str = "") -> None:
+def plot_losses(
+    metrics_csv: str | os.PathLike, out_png: str | os.PathLike, title: str = ""
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -20,8 +21,11 @@ def plot_losses(metrics_csv: str | os.PathLike, out_png: str | os.PathLike,
         raise ValueError(f"{metrics_csv}: no rows to plot")
     step = [int(r["step"]) for r in rows]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
-    for ax, key, label in zip(axes, ["loss", "loss_z", "loss_a", "sigreg"],
-                              ["total", "state (bridge) L_z", "action (flow) L_a", "SIGReg"]):
+    for ax, key, label in zip(
+        axes,
+        ["loss", "loss_z", "loss_a", "sigreg"],
+        ["total", "state (bridge) L_z", "action (flow) L_a", "SIGReg"],
+    ):
         ax.plot(step, [float(r[key]) for r in rows], lw=1)
         ax.set_title(label)
         ax.set_xlabel("step")
@@ -45,7 +49,7 @@ def plot_success(result: dict, out_png: str | os.PathLike, title: str = "") -> N
     sr = [result["paradigms"][n]["success_rate"] for n in names]
     sd = [result["paradigms"][n]["success_rate_std"] for n in names]
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
-    ax.bar(names, sr, yerr=sd, color=["tab:blue", "tab:orange", "tab:green"][:len(names)])
+    ax.bar(names, sr, yerr=sd, color=["tab:blue", "tab:orange", "tab:green"][: len(names)])
     for i, v in enumerate(sr):
         ax.text(i, v + 1, f"{v:.1f}", ha="center")
     ax.set_ylim(0, 105)

@@ -30,8 +30,9 @@ class EpisodeStarts:
     step: np.ndarray
 
 
-def sample_starts(ep_len: np.ndarray, ep_offset: np.ndarray, n: int, seed: int,
-                  goal_offset: int = GOAL_OFFSET) -> EpisodeStarts:
+def sample_starts(
+    ep_len: np.ndarray, ep_offset: np.ndarray, n: int, seed: int, goal_offset: int = GOAL_OFFSET
+) -> EpisodeStarts:
     """Uniform over every valid (episode, s) with s <= ep_len - 1 - goal_offset."""
     valid = np.maximum(np.asarray(ep_len) - goal_offset, 0)  # number of valid s per episode
     if valid.sum() == 0:
@@ -59,12 +60,27 @@ def load_eval_data(path, starts_seed: int, episodes: int):
         image_size = int(f.attrs.get("image_size", cols["pixels"].shape[1]))
         cols_seen = list_columns(f)
         extra = {k: cols_seen[k][()] for k in ("target",) if k in cols_seen}
-    return {"starts": st, "start_state": state[st.rows], "goal_state": state[st.goal_rows],
-            "goal_pixels": goal_px, "env": env_name, "image_size": image_size, "extra": extra}
+    return {
+        "starts": st,
+        "start_state": state[st.rows],
+        "goal_state": state[st.goal_rows],
+        "goal_pixels": goal_px,
+        "env": env_name,
+        "image_size": image_size,
+        "extra": extra,
+    }
 
 
-def run_episodes(env_name: str, policy, data: dict, seed: int, budget: int = BUDGET,
-                 progress: bool = True, record: int = 0, desc: str = "eval") -> dict:
+def run_episodes(
+    env_name: str,
+    policy,
+    data: dict,
+    seed: int,
+    budget: int = BUDGET,
+    progress: bool = True,
+    record: int = 0,
+    desc: str = "eval",
+) -> dict:
     """Run every episode in lockstep with one batched policy call per env step."""
     n = len(data["start_state"])
     env_list = [envs.make(env_name, image_size=data["image_size"]) for _ in range(n)]
@@ -94,8 +110,14 @@ def run_episodes(env_name: str, policy, data: dict, seed: int, budget: int = BUD
             obs.append(o["pixels"])
             if info["success"] and not success[i]:
                 success[i], first_success[i] = True, t + 1
-    return {"success": success, "started_solved": started, "first_success": first_success,
-            # one episode's env step, amortised over the lockstep batch
-            "ms_per_step": 1000.0 * policy_seconds / (budget * n),
-            "ms_per_lockstep": 1000.0 * policy_seconds / budget,
-            "policy_seconds": policy_seconds, "env_steps": budget, "frames": frames}
+    return {
+        "success": success,
+        "started_solved": started,
+        "first_success": first_success,
+        # one episode's env step, amortised over the lockstep batch
+        "ms_per_step": 1000.0 * policy_seconds / (budget * n),
+        "ms_per_lockstep": 1000.0 * policy_seconds / budget,
+        "policy_seconds": policy_seconds,
+        "env_steps": budget,
+        "frames": frames,
+    }

@@ -7,17 +7,29 @@ from collections.abc import Callable
 import torch
 
 
-def cem(cost: Callable[[torch.Tensor], torch.Tensor], episodes: int, horizon: int, dim: int,
-        candidates: int, elites: int, iterations: int, init_std: float,
-        generator: torch.Generator, device=None, init_mean: torch.Tensor | None = None
-        ) -> tuple[torch.Tensor, torch.Tensor]:
+def cem(
+    cost: Callable[[torch.Tensor], torch.Tensor],
+    episodes: int,
+    horizon: int,
+    dim: int,
+    candidates: int,
+    elites: int,
+    iterations: int,
+    init_std: float,
+    generator: torch.Generator,
+    device=None,
+    init_mean: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Minimise cost over (horizon, dim) sequences; returns (mean (E, H, A), best cost (E,)).
 
     cost: (E, N, H, A) -> (E, N). Candidate 0 of every iteration is the current
     mean; mean and std are refit on the elites; the plan is the final mean.
     """
-    mean = (torch.zeros(episodes, horizon, dim, device=device) if init_mean is None
-            else init_mean.clone())
+    mean = (
+        torch.zeros(episodes, horizon, dim, device=device)
+        if init_mean is None
+        else init_mean.clone()
+    )
     std = torch.full_like(mean, init_std)
     best = None
     for _ in range(iterations):

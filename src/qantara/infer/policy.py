@@ -54,16 +54,26 @@ class CEMPlanning(Paradigm):
                 rows = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
                 c = cand[e0:e1].reshape(-1, p.horizon, A)
                 zc = cache and index_cache(cache, rows)
-                z_h = rollout(pred, z[rows], a[rows], c, p.state_steps,
-                              self.model.cfg.objective.gamma, p.history, cached=self.cached,
-                              cache=zc,
-                              xi=torch.randn(p.horizon, max(p.state_steps - 1, 0), len(rows),
-                                             z.shape[-1], generator=g).to(z))
+                z_h = rollout(
+                    pred,
+                    z[rows],
+                    a[rows],
+                    c,
+                    p.state_steps,
+                    self.model.cfg.objective.gamma,
+                    p.history,
+                    cached=self.cached,
+                    cache=zc,
+                    xi=torch.randn(
+                        p.horizon, max(p.state_steps - 1, 0), len(rows), z.shape[-1], generator=g
+                    ).to(z),
+                )
                 out.append((z_h - z_goal[rows]).pow(2).sum(-1).view(e1 - e0, N))
             return torch.cat(out)
 
-        mean, _ = cem(cost, E, p.horizon, A, N, p.elites, p.iterations, p.init_std, g,
-                      device=z.device)
+        mean, _ = cem(
+            cost, E, p.horizon, A, N, p.elites, p.iterations, p.init_std, g, device=z.device
+        )
         return mean
 
 
@@ -100,9 +110,18 @@ PARADIGMS: dict[str, type[Paradigm]] = {
 class Policy:
     """Batched goal-conditioned (cem) or goal-blind (bc, video_inverse) control."""
 
-    def __init__(self, model: WorldModel, cfg: Config, normaliser: Normaliser, paradigm: str,
-                 action_low=None, action_high=None, device: str = "cpu", cached: bool = True,
-                 plan: PlanConfig | None = None):
+    def __init__(
+        self,
+        model: WorldModel,
+        cfg: Config,
+        normaliser: Normaliser,
+        paradigm: str,
+        action_low=None,
+        action_high=None,
+        device: str = "cpu",
+        cached: bool = True,
+        plan: PlanConfig | None = None,
+    ):
         if paradigm not in PARADIGMS:
             raise ValueError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
         self.model = model.to(device).eval()
@@ -137,7 +156,7 @@ class Policy:
             return
         # the previous call's frame was one action token ago: append (a_executed, z)
         self.z_hist = torch.cat([self.z_hist, z[:, None]], 1)[:, -keep:]
-        self.a_hist = torch.cat([self.a_hist, self.last_tokens[:, -1:]], 1)[:, -(keep - 1):]
+        self.a_hist = torch.cat([self.a_hist, self.last_tokens[:, -1:]], 1)[:, -(keep - 1) :]
 
     @torch.inference_mode()
     def act(self, pixels: np.ndarray, goal_pixels: np.ndarray | None = None) -> np.ndarray:

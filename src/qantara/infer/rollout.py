@@ -43,8 +43,14 @@ def build_cache(predictor: Predictor, z: torch.Tensor, a: torch.Tensor) -> KVCac
     return cache
 
 
-def query_target(predictor: Predictor, ctx: Context, a_in: torch.Tensor, z_in: torch.Tensor,
-                 tau_a: float, tau_z: float) -> tuple[torch.Tensor, torch.Tensor]:
+def query_target(
+    predictor: Predictor,
+    ctx: Context,
+    a_in: torch.Tensor,
+    z_in: torch.Tensor,
+    tau_a: float,
+    tau_z: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """One predictor call on target block h. a_in (R, A), z_in (R, D) -> v_a (R, A), z_hat (R, D).
 
     z_hat is anchored on z_t = the last clean latent of the window.
@@ -55,8 +61,15 @@ def query_target(predictor: Predictor, ctx: Context, a_in: torch.Tensor, z_in: t
     if ctx.cache is not None:
         ta = torch.full((R, 1), tau_a, device=dev, dtype=dt)
         tz = torch.full((R, 1), tau_z, device=dev, dtype=dt)
-        v, zh = predictor(a_in[:, None], z_in[:, None], ta, tz, z_prev=z_t[:, None],
-                          first_block=ctx.length, cache=ctx.cache)
+        v, zh = predictor(
+            a_in[:, None],
+            z_in[:, None],
+            ta,
+            tz,
+            z_prev=z_t[:, None],
+            first_block=ctx.length,
+            cache=ctx.cache,
+        )
         return v[:, 0], zh[:, 0]
     h = ctx.length
     a_slots = torch.cat([torch.zeros_like(a_in[:, None]), ctx.a, a_in[:, None]], 1)
@@ -69,8 +82,14 @@ def query_target(predictor: Predictor, ctx: Context, a_in: torch.Tensor, z_in: t
     return v[:, -1], zh[:, -1]
 
 
-def euler_actions(predictor: Predictor, ctx: Context, z_in: torch.Tensor, tau_z: float,
-                  steps: int, noise: torch.Tensor) -> torch.Tensor:
+def euler_actions(
+    predictor: Predictor,
+    ctx: Context,
+    z_in: torch.Tensor,
+    tau_z: float,
+    steps: int,
+    noise: torch.Tensor,
+) -> torch.Tensor:
     """K Euler steps of the action flow from noise (tau_a: 0 -> 1) with the state slot fixed."""
     a = noise
     for k in range(steps):
@@ -84,8 +103,9 @@ def bc_actions(predictor: Predictor, ctx: Context, steps: int, noise: torch.Tens
     return euler_actions(predictor, ctx, ctx.z[:, -1], EDGES["policy"].tau_z, steps, noise)
 
 
-def video_inverse_actions(predictor: Predictor, ctx: Context, steps: int, noise: torch.Tensor,
-                          video_noise: torch.Tensor):
+def video_inverse_actions(
+    predictor: Predictor, ctx: Context, steps: int, noise: torch.Tensor, video_noise: torch.Tensor
+):
     """Video edge (action slot = noise, tau_a = 0) predicts z_hat; the inverse edge
     (state slot = z_hat at tau_z = 1) then recovers the action. Returns (actions, z_hat)."""
     z_t = ctx.z[:, -1]
@@ -94,8 +114,14 @@ def video_inverse_actions(predictor: Predictor, ctx: Context, steps: int, noise:
     return a, z_hat
 
 
-def forward_step(predictor: Predictor, ctx: Context, action: torch.Tensor, steps: int,
-                 gamma: float, xi: torch.Tensor | None) -> torch.Tensor:
+def forward_step(
+    predictor: Predictor,
+    ctx: Context,
+    action: torch.Tensor,
+    steps: int,
+    gamma: float,
+    xi: torch.Tensor | None,
+) -> torch.Tensor:
     """Forward edge: clean action (tau_a = 1), state swept from z_t over a K-step tau grid.
 
     xi (K-1, R, D): the bridge-marginal noise of the intermediate re-projections.
@@ -115,13 +141,21 @@ def slide(z: torch.Tensor, a: torch.Tensor, history: int):
     """Keep the last `history` latents; block 0 is then re-anchored on the start token."""
     if z.shape[1] <= history:
         return z, a, False
-    return z[:, -history:], a[:, -(history - 1):] if history > 1 else a[:, :0], True
+    return z[:, -history:], a[:, -(history - 1) :] if history > 1 else a[:, :0], True
 
 
-def rollout(predictor: Predictor, z_hist: torch.Tensor, a_hist: torch.Tensor,
-            actions: torch.Tensor, steps: int, gamma: float, history: int,
-            xi: torch.Tensor | None = None, cached: bool = True,
-            cache: KVCache | None = None) -> torch.Tensor:
+def rollout(
+    predictor: Predictor,
+    z_hist: torch.Tensor,
+    a_hist: torch.Tensor,
+    actions: torch.Tensor,
+    steps: int,
+    gamma: float,
+    history: int,
+    xi: torch.Tensor | None = None,
+    cached: bool = True,
+    cache: KVCache | None = None,
+) -> torch.Tensor:
     """Roll candidate action tokens (R, H, A) forward from a clean window; returns z_H (R, D).
 
     `cache` (optional) is the window's cache, computed once and shared by every
@@ -129,26 +163,35 @@ def rollout(predictor: Predictor, z_hist: torch.Tensor, a_hist: torch.Tensor,
     """
     R, H, _ = actions.shape
     if xi is None and steps > 1:
-        xi = torch.randn(H, steps - 1, R, z_hist.shape[-1], device=actions.device,
-                         dtype=actions.dtype)
+        xi = torch.randn(
+            H, steps - 1, R, z_hist.shape[-1], device=actions.device, dtype=actions.dtype
+        )
     z, a = z_hist, a_hist
     if cached and cache is None:
         cache = build_cache(predictor, z, a)
     for i in range(H):
         ctx = Context(z, a, cache if cached else None)
-        z_next = forward_step(predictor, ctx, actions[:, i], steps, gamma,
-                              xi[i] if xi is not None else None)
+        z_next = forward_step(
+            predictor, ctx, actions[:, i], steps, gamma, xi[i] if xi is not None else None
+        )
         if i == H - 1:
             return z_next
         z = torch.cat([z, z_next[:, None]], 1)
-        a = torch.cat([a, actions[:, i:i + 1]], 1)
+        a = torch.cat([a, actions[:, i : i + 1]], 1)
         z, a, slid = slide(z, a, history)
         if cached:
             if slid:
                 cache = build_cache(predictor, z, a)  # positions and block 0 changed
             else:
                 ones = torch.ones(R, 1, device=z.device, dtype=z.dtype)
-                _, _, cache = predictor(actions[:, i:i + 1], z_next[:, None], ones, ones,
-                                        first_block=z.shape[1] - 1, cache=cache,
-                                        return_cache=True, heads=False)
+                _, _, cache = predictor(
+                    actions[:, i : i + 1],
+                    z_next[:, None],
+                    ones,
+                    ones,
+                    first_block=z.shape[1] - 1,
+                    cache=cache,
+                    return_cache=True,
+                    heads=False,
+                )
     return z

@@ -34,8 +34,9 @@ def preprocess(pixels: torch.Tensor, size: int) -> torch.Tensor:
         raise TypeError(f"pixels must be uint8, got {pixels.dtype}")
     x = pixels.permute(0, 3, 1, 2).float().div_(255.0)
     if x.shape[-1] != size or x.shape[-2] != size:
-        x = F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False,
-                          antialias=True)
+        x = F.interpolate(
+            x, size=(size, size), mode="bilinear", align_corners=False, antialias=True
+        )
     mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(1, 3, 1, 1)
     std = torch.tensor(IMAGENET_STD, device=x.device).view(1, 3, 1, 1)
     return (x - mean) / std
@@ -52,8 +53,15 @@ class ViTBackbone(nn.Module):
         self.patch_embed = nn.Conv2d(3, cfg.width, cfg.patch, cfg.patch)
         self.cls = nn.Parameter(torch.zeros(1, 1, cfg.width))
         self.pos = nn.Parameter(torch.randn(1, n + 1, cfg.width) * 0.02)
-        layer = nn.TransformerEncoderLayer(cfg.width, cfg.heads, cfg.mlp_dim, dropout=0.0,
-                                           activation="gelu", batch_first=True, norm_first=True)
+        layer = nn.TransformerEncoderLayer(
+            cfg.width,
+            cfg.heads,
+            cfg.mlp_dim,
+            dropout=0.0,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
         self.blocks = nn.TransformerEncoder(layer, cfg.depth, enable_nested_tensor=False)
         self.norm = nn.LayerNorm(cfg.width)
         self.out_dim = cfg.width
@@ -71,8 +79,14 @@ class CNNBackbone(nn.Module):
         super().__init__()
         layers, c_in = [], 3
         for c in cfg.cnn_channels:
-            layers += [nn.Conv2d(c_in, c, 4, 2, 1), nn.GroupNorm(8, c), nn.GELU(),
-                       nn.Conv2d(c, c, 3, 1, 1), nn.GroupNorm(8, c), nn.GELU()]
+            layers += [
+                nn.Conv2d(c_in, c, 4, 2, 1),
+                nn.GroupNorm(8, c),
+                nn.GELU(),
+                nn.Conv2d(c, c, 3, 1, 1),
+                nn.GroupNorm(8, c),
+                nn.GELU(),
+            ]
             c_in = c
         self.net = nn.Sequential(*layers)
         self.out_dim = c_in
@@ -93,8 +107,9 @@ class Encoder(nn.Module):
             self.backbone = CNNBackbone(cfg)
         else:
             raise ValueError(f"encoder kind must be 'vit' or 'cnn', got {cfg.kind!r}")
-        self.projector = mlp_bn_head(self.backbone.out_dim, cfg.projector_hidden,
-                                     cfg.latent_dim, zero_last=False)
+        self.projector = mlp_bn_head(
+            self.backbone.out_dim, cfg.projector_hidden, cfg.latent_dim, zero_last=False
+        )
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         """pixels uint8 (..., H, W, 3) -> latents (..., D)."""
@@ -115,8 +130,12 @@ class Decoder(nn.Module):
         self.fc = nn.Linear(latent_dim, channels[0] * self.s0 * self.s0)
         layers = [nn.GELU()]
         for c_in, c_out in zip(channels[:-1], channels[1:]):
-            layers += [nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
-                       nn.Conv2d(c_in, c_out, 3, 1, 1), nn.GroupNorm(8, c_out), nn.GELU()]
+            layers += [
+                nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
+                nn.Conv2d(c_in, c_out, 3, 1, 1),
+                nn.GroupNorm(8, c_out),
+                nn.GELU(),
+            ]
         layers.append(nn.Conv2d(channels[-1], 3, 3, 1, 1))
         self.net = nn.Sequential(*layers)
 

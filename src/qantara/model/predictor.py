@@ -98,13 +98,24 @@ class Attention(nn.Module):
         if not self.split:
             o = F.scaled_dot_product_attention(q, k, v, attn_mask=causal, dropout_p=p)
             return self.out(o.transpose(1, 2).reshape(B, N, -1)), new_kv
-        o_z = F.scaled_dot_product_attention(q, k, v, attn_mask=causal & (k_mods == STATE),
-                                             dropout_p=p).transpose(1, 2).reshape(B, N, -1)
-        o_a = F.scaled_dot_product_attention(q, k, v, attn_mask=causal & (k_mods == ACTION),
-                                             dropout_p=p).transpose(1, 2).reshape(B, N, -1)
+        o_z = (
+            F.scaled_dot_product_attention(
+                q, k, v, attn_mask=causal & (k_mods == STATE), dropout_p=p
+            )
+            .transpose(1, 2)
+            .reshape(B, N, -1)
+        )
+        o_a = (
+            F.scaled_dot_product_attention(
+                q, k, v, attn_mask=causal & (k_mods == ACTION), dropout_p=p
+            )
+            .transpose(1, 2)
+            .reshape(B, N, -1)
+        )
         is_z = (q_mods == STATE)[None, :, None]
-        out = torch.where(is_z, self.out_zz(o_z) + self.out_za(o_a),
-                          self.out_az(o_z) + self.out_aa(o_a))
+        out = torch.where(
+            is_z, self.out_zz(o_z) + self.out_za(o_a), self.out_az(o_z) + self.out_aa(o_a)
+        )
         return out, new_kv
 
 
@@ -112,8 +123,12 @@ class Block(nn.Module):
     def __init__(self, cfg: PredictorConfig):
         super().__init__()
         self.attn = Attention(cfg)
-        self.mlp = nn.Sequential(nn.Linear(cfg.width, cfg.mlp_dim), nn.GELU(),
-                                 nn.Dropout(cfg.dropout), nn.Linear(cfg.mlp_dim, cfg.width))
+        self.mlp = nn.Sequential(
+            nn.Linear(cfg.width, cfg.mlp_dim),
+            nn.GELU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.mlp_dim, cfg.width),
+        )
         self.ada = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, 6 * cfg.width))
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
@@ -125,8 +140,7 @@ class Block(nn.Module):
         else:
             mod = self.ada(temb)
         sh1, sc1, g1, sh2, sc2, g2 = mod.chunk(6, dim=-1)
-        a, kv = self.attn(rms_norm(x) * (1 + sc1) + sh1, q_blocks, q_mods, prefix,
-                          k_blocks, k_mods)
+        a, kv = self.attn(rms_norm(x) * (1 + sc1) + sh1, q_blocks, q_mods, prefix, k_blocks, k_mods)
         x = x + g1 * a
         x = x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
         return x, kv
@@ -145,16 +159,25 @@ class Predictor(nn.Module):
         self.modality_emb = nn.Parameter(torch.randn(2, W) * 0.02)
         self.time_emb = TimeEmbedding(W)
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.depth))
-        self.state_head = mlp_bn_head(W, cfg.head_hidden, cfg.latent_dim,
-                                      zero_last=cfg.residual_head)
+        self.state_head = mlp_bn_head(
+            W, cfg.head_hidden, cfg.latent_dim, zero_last=cfg.residual_head
+        )
         self.action_head = nn.Linear(W, cfg.action_dim)
         nn.init.zeros_(self.action_head.weight)
         nn.init.zeros_(self.action_head.bias)
 
-    def forward(self, a_slots: torch.Tensor, z_slots: torch.Tensor, tau_a: torch.Tensor,
-                tau_z: torch.Tensor, z_prev: torch.Tensor | None = None, first_block: int = 0,
-                cache: KVCache | None = None, return_cache: bool = False,
-                heads: bool = True):
+    def forward(
+        self,
+        a_slots: torch.Tensor,
+        z_slots: torch.Tensor,
+        tau_a: torch.Tensor,
+        tau_z: torch.Tensor,
+        z_prev: torch.Tensor | None = None,
+        first_block: int = 0,
+        cache: KVCache | None = None,
+        return_cache: bool = False,
+        heads: bool = True,
+    ):
         """Run blocks first_block .. first_block+n-1 (earlier ones may come from `cache`).
 
         a_slots (B, n, A): action-slot inputs (ignored on block 0: the start token);
@@ -167,17 +190,20 @@ class Predictor(nn.Module):
         dev = z_slots.device
         a_tok = self.a_in(a_slots)
         if first_block == 0:
-            a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]],
-                              1)
+            a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
         z_tok = self.z_in(z_slots)
-        x = torch.stack([a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE]],
-                        dim=2).reshape(B, 2 * n, -1)
+        x = torch.stack(
+            [a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE]], dim=2
+        ).reshape(B, 2 * n, -1)
         tau = torch.stack([tau_a, tau_z], dim=2).reshape(B, 2 * n)
         if tau.numel() >= 64:
             # inference uses a handful of tau values: embed and modulate each once
             uniq, inverse = torch.unique(tau, return_inverse=True)
-            temb = (self.time_emb(uniq).to(x.dtype), inverse) if len(uniq) * 4 <= tau.numel() \
+            temb = (
+                (self.time_emb(uniq).to(x.dtype), inverse)
+                if len(uniq) * 4 <= tau.numel()
                 else self.time_emb(tau).to(x.dtype)
+            )
         else:
             temb = self.time_emb(tau).to(x.dtype)
         q_blocks = torch.arange(2 * n, device=dev) // 2 + first_block
@@ -198,9 +224,13 @@ class Predictor(nn.Module):
         if not return_cache:
             return v_a, z_hat
         if cache is not None:
-            kv = [(torch.cat([pk.expand(B, -1, -1, -1) if pk.shape[0] != B else pk, k], 2),
-                   torch.cat([pv.expand(B, -1, -1, -1) if pv.shape[0] != B else pv, v], 2))
-                  for (pk, pv), (k, v) in zip(cache.kv, new)]
+            kv = [
+                (
+                    torch.cat([pk.expand(B, -1, -1, -1) if pk.shape[0] != B else pk, k], 2),
+                    torch.cat([pv.expand(B, -1, -1, -1) if pv.shape[0] != B else pv, v], 2),
+                )
+                for (pk, pv), (k, v) in zip(cache.kv, new)
+            ]
         else:
             kv = new
         return v_a, z_hat, KVCache(kv, k_blocks, k_mods)

@@ -13,8 +13,9 @@ KNOTS = 17
 T_MAX = 3.0
 
 
-def random_projections(dim: int, num: int, generator: torch.Generator | None = None,
-                       device=None) -> torch.Tensor:
+def random_projections(
+    dim: int, num: int, generator: torch.Generator | None = None, device=None
+) -> torch.Tensor:
     """(dim, num) random unit-norm columns (drawn on CPU so every rank can share a seed)."""
     a = torch.randn(dim, num, generator=generator)
     return (a / a.norm(dim=0, keepdim=True)).to(device)

@@ -19,8 +19,11 @@ class WorldModel(nn.Module):
         self.cfg = cfg
         self.encoder = Encoder(cfg.encoder)
         self.predictor = Predictor(cfg.predictor)
-        self.decoder = (Decoder(cfg.encoder.latent_dim, cfg.encoder.image_size)
-                        if cfg.objective.w_decoder > 0 else None)
+        self.decoder = (
+            Decoder(cfg.encoder.latent_dim, cfg.encoder.image_size)
+            if cfg.objective.w_decoder > 0
+            else None
+        )
 
     def encode(self, pixels: torch.Tensor) -> torch.Tensor:
         """uint8 (..., H, W, 3) -> (..., D)."""
@@ -28,6 +31,9 @@ class WorldModel(nn.Module):
 
     def num_parameters(self) -> dict[str, int]:
         n = lambda m: sum(p.numel() for p in m.parameters()) if m is not None else 0  # noqa: E731
-        return {"encoder": n(self.encoder), "predictor": n(self.predictor),
-                "decoder": n(self.decoder),
-                "total": n(self.encoder) + n(self.predictor)}
+        return {
+            "encoder": n(self.encoder),
+            "predictor": n(self.predictor),
+            "decoder": n(self.decoder),
+            "total": n(self.encoder) + n(self.predictor),
+        }

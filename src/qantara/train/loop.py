@@ -21,6 +21,7 @@ from tqdm import tqdm
 from .. import checkpoint
 from ..config import Config
 from ..data.clips import ClipDataset
+from ..model.layers import aux_group
 from ..model.world_model import WorldModel
 from .objective import decoder_loss, predictor_loss, sigreg_loss
 
@@ -45,7 +46,7 @@ def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray
     while len(out) < global_batch:
         epoch, pos = divmod(start + len(out), n)
         perm = np.random.default_rng([seed, epoch]).permutation(n)
-        out.extend(perm[pos:pos + global_batch - len(out)].tolist())
+        out.extend(perm[pos : pos + global_batch - len(out)].tolist())
     return np.asarray(out)
 
 
@@ -59,23 +60,38 @@ def _dist_info() -> tuple[int, int]:
     return 0, 1
 
 
-def compute_losses(model, batch: dict, cfg: Config, g: torch.Generator, global_batch: int,
-                   row_offset: int, world: int) -> dict[str, torch.Tensor]:
+def compute_losses(
+    model,
+    batch: dict,
+    cfg: Config,
+    g: torch.Generator,
+    global_batch: int,
+    row_offset: int,
+    world: int,
+) -> dict[str, torch.Tensor]:
     """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
 
     Under data parallelism the terms are scaled so that the mean of the ranks' gradients
     equals the gradient of the global-batch loss.
     """
-    module = model.module if hasattr(model, "module") else model
+    module = model
+    while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
+        module = module.module
     ocfg = cfg.objective
-    z = model(batch["pixels"]) if hasattr(model, "module") else module.encode(batch["pixels"])
-    out = predictor_loss(module.predictor, z, batch["action"], ocfg, g,
-                         global_batch=global_batch, row_offset=row_offset, world=world)
+    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
+    out = predictor_loss(
+        module.predictor,
+        z,
+        batch["action"],
+        ocfg,
+        g,
+        global_batch=global_batch,
+        row_offset=row_offset,
+        world=world,
+    )
     z_all = z
     if world > 1:
-        from torch.distributed.nn.functional import all_gather
-
-        z_all = torch.cat(all_gather(z.contiguous()), 0)
+        z_all = torch.cat(_all_gather_with_grad(z.contiguous()), 0)
     sig = sigreg_loss(z_all, ocfg, g)
     loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
     terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
@@ -89,6 +105,32 @@ def compute_losses(model, batch: dict, cfg: Config, g: torch.Generator, global_b
     return terms
 
 
+class _GatherWithGrad(torch.autograd.Function):
+    """all_gather whose backward sums every rank's gradient for this rank's slice.
+
+    (torch.distributed.nn's all_gather routes its backward through all_to_all,
+    which gave wrong gradients under gloo in our DDP equivalence test.)
+    """
+
+    @staticmethod
+    def forward(ctx, x):
+        world = dist.get_world_size()
+        parts = [torch.empty_like(x) for _ in range(world)]
+        dist.all_gather(parts, x.contiguous(), group=aux_group())
+        ctx.rank, ctx.n = dist.get_rank(), x.shape[0]
+        return torch.cat(parts, 0)
+
+    @staticmethod
+    def backward(ctx, grad):
+        grad = grad.contiguous().clone()
+        dist.all_reduce(grad, group=aux_group())
+        return grad[ctx.rank * ctx.n : (ctx.rank + 1) * ctx.n]
+
+
+def _all_gather_with_grad(x: torch.Tensor) -> list[torch.Tensor]:
+    return [_GatherWithGrad.apply(x)]
+
+
 class _EncodeWrapper(torch.nn.Module):
     """DDP wraps one forward: the encoder call, so gradient sync sees every parameter."""
 
@@ -100,10 +142,22 @@ class _EncodeWrapper(torch.nn.Module):
         return self.module.encode(pixels)
 
 
-def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
-          resume: bool = False, progress: bool = True, stop_after: int | None = None,
-          device: str | None = None) -> dict:
-    """Train on one dataset file; returns a summary. `stop_after` ends early (tests, demos)."""
+def train(
+    data_path: str | os.PathLike,
+    cfg: Config,
+    out_dir: str | os.PathLike,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+    device: str | None = None,
+) -> dict:
+    """Train on one dataset file; returns a summary. `stop_after` ends early (tests, demos).
+
+    Under `torchrun --nproc_per_node N` (WORLD_SIZE > 1) it joins the process
+    group (NCCL on GPU, gloo on CPU); each rank takes its slice of the global batch.
+    """
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
     rank, world = _dist_info()
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device == "cuda" and world > 1:
@@ -112,8 +166,10 @@ def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
     ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip)
     cfg.with_action_dim(ds.action_dim).validate()
     if ds.image_shape[0] != cfg.encoder.image_size:
-        print(f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
-              f"{cfg.encoder.image_size} px")
+        print(
+            f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
+            f"{cfg.encoder.image_size} px"
+        )
     if tc.batch_size % world:
         raise ValueError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
     total = tc.steps or max(1, int(math.ceil(tc.epochs * len(ds) / tc.batch_size)))
@@ -152,11 +208,20 @@ def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
             tb = SummaryWriter(str(out_dir / "tb"))
         except ImportError:  # tensorboard is optional at run time
             tb = None
-    autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device == "cuda"
-                else torch.autocast("cpu", enabled=False))
+    autocast = (
+        torch.autocast("cuda", dtype=torch.bfloat16)
+        if device == "cuda"
+        else torch.autocast("cpu", enabled=False)
+    )
     end = total if stop_after is None else min(total, start + stop_after)
-    bar = tqdm(range(start, end), initial=start, total=total, desc="train",
-               disable=not progress or rank != 0, dynamic_ncols=True)
+    bar = tqdm(
+        range(start, end),
+        initial=start,
+        total=total,
+        desc="train",
+        disable=not progress or rank != 0,
+        dynamic_ncols=True,
+    )
     t0 = time.perf_counter()
     last = {}
     model.train()
@@ -165,7 +230,7 @@ def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
         for group in opt.param_groups:
             group["lr"] = lr
         idx = batch_indices(step, tc.batch_size, len(ds), tc.seed)
-        idx = idx[rank * local_b:(rank + 1) * local_b]
+        idx = idx[rank * local_b : (rank + 1) * local_b]
         batch = {k: v.to(device, non_blocking=True) for k, v in ds.batch(idx).items()}
         g = step_generator(tc.seed, step)
         torch.manual_seed(tc.seed * 7919 + step * 31 + rank)  # dropout
@@ -173,9 +238,11 @@ def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
             terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
         loss = terms["loss"]
         if not torch.isfinite(loss):
-            msg = (f"loss became {loss.item()} at step {step} (terms: "
-                   f"{ {k: float(v) for k, v in terms.items()} }); the last good checkpoint "
-                   f"is kept in {out_dir}")
+            msg = (
+                f"loss became {loss.item()} at step {step} (terms: "
+                f"{ {k: float(v.detach()) for k, v in terms.items()} }); the last good checkpoint "
+                f"is kept in {out_dir}"
+            )
             raise TrainingDiverged(msg)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -185,23 +252,51 @@ def train(data_path: str | os.PathLike, cfg: Config, out_dir: str | os.PathLike,
         last = {k: float(v.detach()) for k, v in terms.items()}
         if rank == 0 and (done % tc.log_every == 0 or done == end):
             el = time.perf_counter() - t0
-            writer.writerow([done, last["loss"], last["loss_z"], last["loss_a"], last["sigreg"],
-                             lr, round(el, 2)])
+            writer.writerow(
+                [
+                    done,
+                    last["loss"],
+                    last["loss_z"],
+                    last["loss_a"],
+                    last["sigreg"],
+                    lr,
+                    round(el, 2),
+                ]
+            )
             fcsv.flush()
             if tb is not None:
                 for k, v in last.items():
                     tb.add_scalar(f"train/{k}", v, done)
                 tb.add_scalar("train/lr", lr, done)
-            bar.set_postfix(loss=f"{last['loss']:.3f}", z=f"{last['loss_z']:.3f}",
-                            a=f"{last['loss_a']:.3f}", sig=f"{last['sigreg']:.2f}")
+            bar.set_postfix(
+                loss=f"{last['loss']:.3f}",
+                z=f"{last['loss_z']:.3f}",
+                a=f"{last['loss_a']:.3f}",
+                sig=f"{last['sigreg']:.2f}",
+            )
         if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
-            checkpoint.save(out_dir, model, cfg, ds.normaliser, done, opt,
-                            meta={"data": str(data_path), "total_steps": total,
-                                  "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()}})
+            checkpoint.save(
+                out_dir,
+                model,
+                cfg,
+                ds.normaliser,
+                done,
+                opt,
+                meta={
+                    "data": str(data_path),
+                    "total_steps": total,
+                    "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
+                },
+            )
     bar.close()
     if rank == 0:
         fcsv.close()
         if tb is not None:
             tb.close()
-    return {"steps": end, "total_steps": total, "seconds": time.perf_counter() - t0,
-            "last": last, "out": str(out_dir)}
+    return {
+        "steps": end,
+        "total_steps": total,
+        "seconds": time.perf_counter() - t0,
+        "last": last,
+        "out": str(out_dir),
+    }

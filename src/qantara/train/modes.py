@@ -27,8 +27,9 @@ def tau_chain(noisy: torch.Tensor, g: torch.Generator, cumulative: bool = True) 
     return u.cumprod(dim=1) if cumulative else u
 
 
-def sample_mode_taus(mode: str, B: int, T: int, g: torch.Generator,
-                     cumulative: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_mode_taus(
+    mode: str, B: int, T: int, g: torch.Generator, cumulative: bool = True
+) -> tuple[torch.Tensor, torch.Tensor]:
     """tau_a, tau_z of shape (B, T) for target blocks 1..T under `mode`."""
     edge = EDGES[mode]
     noisy = clean_prefix_mask(B, T, g)
@@ -48,8 +49,9 @@ def sample_mode_taus(mode: str, B: int, T: int, g: torch.Generator,
     return tau_a, tau_z
 
 
-def sample_taus(modes: tuple[str, ...], B: int, T: int, g: torch.Generator,
-                cumulative: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def sample_taus(
+    modes: tuple[str, ...], B: int, T: int, g: torch.Generator, cumulative: bool = True
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Stack one replica of the batch per mode: (M*B, T) each, mode-major."""
     pairs = [sample_mode_taus(m, B, T, g, cumulative) for m in modes]
     return torch.cat([p[0] for p in pairs]), torch.cat([p[1] for p in pairs])

@@ -20,7 +20,9 @@ from .modes import sample_taus
 
 def bridge_interpolate(z_prev, z_next, tau, gamma, eps):
     """The state-axis interpolant; tau (..., 1) broadcast over the latent dimension."""
-    return (1 - tau) * z_prev + tau * z_next + gamma * torch.sqrt((tau * (1 - tau)).clamp_min(0)) * eps
+    return (
+        (1 - tau) * z_prev + tau * z_next + gamma * torch.sqrt((tau * (1 - tau)).clamp_min(0)) * eps
+    )
 
 
 def flow_interpolate(a, tau, eps):
@@ -31,9 +33,16 @@ def flow_velocity_target(a, eps):
     return a - eps
 
 
-def predictor_loss(predictor: Predictor, z: torch.Tensor, actions: torch.Tensor,
-                   cfg: ObjectiveConfig, g: torch.Generator, global_batch: int | None = None,
-                   row_offset: int = 0, world: int = 1) -> dict[str, torch.Tensor]:
+def predictor_loss(
+    predictor: Predictor,
+    z: torch.Tensor,
+    actions: torch.Tensor,
+    cfg: ObjectiveConfig,
+    g: torch.Generator,
+    global_batch: int | None = None,
+    row_offset: int = 0,
+    world: int = 1,
+) -> dict[str, torch.Tensor]:
     """z: (B, T+1, D) clean latents; actions: (B, T, A). Replicates the batch once per mode.
 
     Taus and noises are drawn for the whole global batch (rows row_offset ..
@@ -68,8 +77,9 @@ def predictor_loss(predictor: Predictor, z: torch.Tensor, actions: torch.Tensor,
     a_slots = torch.cat([torch.zeros_like(ar[:, :1]), a_noisy], 1)
     z_slots = torch.cat([zr[:, :1], z_noisy], 1)
     z_anchor = torch.cat([zr[:, :1], z_prev], 1)
-    v_a, z_hat = predictor(a_slots, z_slots, torch.cat([ones, tau_a], 1),
-                           torch.cat([ones, tau_z], 1), z_prev=z_anchor)
+    v_a, z_hat = predictor(
+        a_slots, z_slots, torch.cat([ones, tau_a], 1), torch.cat([ones, tau_z], 1), z_prev=z_anchor
+    )
     v_a, z_hat = v_a[:, 1:], z_hat[:, 1:]
     err_z = (z_hat.float() - z_next.float()).pow(2).mean(-1)
     err_a = (v_a.float() - flow_velocity_target(ar, eps_a).float()).pow(2).mean(-1)
@@ -78,7 +88,7 @@ def predictor_loss(predictor: Predictor, z: torch.Tensor, actions: torch.Tensor,
     fwd = None
     if "forward" in cfg.modes:
         m = cfg.modes.index("forward")
-        fwd = z_hat[m * B:(m + 1) * B]
+        fwd = z_hat[m * B : (m + 1) * B]
     return {"loss_z": loss_z, "loss_a": loss_a, "forward_z_hat": fwd}
 
 

@@ -1,0 +1,44 @@
+import os
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "2")
+
+
+@pytest.fixture(scope="session")
+def tworoom_file(tmp_path_factory):
+    """A small Two-Room dataset shared by the tests (40 episodes x 60 steps)."""
+    from qantara.data.collect import collect
+
+    path = tmp_path_factory.mktemp("data") / "tworoom.h5"
+    collect("tworoom", 40, path, seed=3, workers=1, max_steps=60, progress=False)
+    return path
+
+
+def tiny_config():
+    """The cpu preset shrunk so a training step takes milliseconds."""
+    from qantara.config import preset
+
+    cfg = preset("cpu")
+    cfg.encoder.cnn_channels = (8, 8, 16, 16)
+    cfg.encoder.projector_hidden = 32
+    cfg.encoder.latent_dim = cfg.predictor.latent_dim = 16
+    cfg.predictor.width, cfg.predictor.depth = 32, 2
+    cfg.predictor.heads, cfg.predictor.head_dim = 2, 16
+    cfg.predictor.mlp_dim = cfg.predictor.head_hidden = 64
+    cfg.objective.sigreg_projections = 32
+    cfg.train.batch_size, cfg.train.log_every, cfg.train.ckpt_every = 8, 1, 5
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 16, 4, 2
+    return cfg.with_action_dim(2).validate()
+
+
+def randomise_zero_init(model, std=0.05, seed=0):
+    """Zero-initialised layers hide bugs (everything is the identity): perturb them."""
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.copy_(torch.randn(p.shape, generator=g) * std)
+    return model
