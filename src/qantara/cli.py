@@ -10,10 +10,6 @@ import sys
 from pathlib import Path
 
 
-def _command_line() -> str:
-    return "qantara " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-
-
 def _write_json(path: str | Path, doc: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -39,7 +35,7 @@ def cmd_collect(args) -> int:
         f"{stats['seconds']:.1f} s ({stats['env_steps_per_s']:.0f} steps/s)"
     )
     if args.results:
-        _write_json(args.results, {"command": _command_line(), **stats})
+        _write_json(args.results, {"command": args.command_line, **stats})
     return 0
 
 
@@ -107,7 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         pass
 
+    argv = sys.argv[1:] if argv is None else argv
     args = p.parse_args(argv)
+    args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
     try:
         return args.fn(args)
     except (ValueError, FileNotFoundError, KeyError) as e:

@@ -1,13 +1,22 @@
-"""The `eval`, `demo` and `bench` subcommands (kept apart from the data-only CLI)."""
+"""The `eval` and `demo` subcommands (kept apart from the data-only CLI)."""
 
 from __future__ import annotations
 
-import shlex
-import sys
+import dataclasses
 
 
-def _command_line() -> str:
-    return "qantara " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def parse_plan(items: list[str]) -> dict:
+    """`key=value` overrides of PlanConfig, typed by its fields."""
+    from ..config import PlanConfig
+
+    types = {f.name: f.type for f in dataclasses.fields(PlanConfig)}
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or key not in types:
+            raise ValueError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
+        out[key] = (float if types[key] in (float, "float") else int)(raw)
+    return out
 
 
 def cmd_eval(args) -> int:
@@ -31,7 +40,7 @@ def cmd_eval(args) -> int:
         gif=args.gif,
         plan_overrides=plan,
     )
-    res["command"] = _command_line()
+    res["command"] = args.command_line
     print(markdown_table(res))
     if args.out:
         save_result(args.out, res)

@@ -1,0 +1,55 @@
+import json
+
+from qantara.cli import main as cli
+from qantara.train.loop import train
+
+from .conftest import tiny_config
+
+
+def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
+    cfg = tiny_config()
+    cfg.train.steps = 4
+    train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    out = tmp_path / "res.json"
+    rc = cli(
+        [
+            "eval",
+            "--checkpoint",
+            str(tmp_path / "run"),
+            "--data",
+            str(tworoom_file),
+            "--paradigm",
+            "all",
+            "--episodes",
+            "3",
+            "--out",
+            str(out),
+            "--gif",
+            str(tmp_path / "ep.gif"),
+            "--plan",
+            "candidates=16",
+            "elites=4",
+            "iterations=2",
+        ]
+    )
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["command"].startswith("qantara eval")
+    assert set(doc["paradigms"]) == {"cem", "bc", "video_inverse"}
+    for r in doc["paradigms"].values():
+        assert 0 <= r["success_rate"] <= 100 and r["episodes"] == 3
+        assert 0 <= r["started_solved"] <= 3 and r["ms_per_step"] > 0
+    assert doc["latency_ratio_cem_over_bc"] > 0
+    assert (tmp_path / "ep.gif").stat().st_size > 0 and out.with_suffix(".md").exists()
+
+
+def test_eval_cli_rejects_a_missing_checkpoint(tworoom_file, tmp_path, capsys):
+    rc = cli(["eval", "--checkpoint", str(tmp_path), "--data", str(tworoom_file)])
+    assert rc == 2 and "no checkpoint" in capsys.readouterr().err
+
+
+def test_train_cli_rejects_a_bad_override(tworoom_file, tmp_path, capsys):
+    rc = cli(
+        ["train", "--data", str(tworoom_file), "--out", str(tmp_path / "r"), "objective.nope=1"]
+    )
+    assert rc == 2 and "unknown key" in capsys.readouterr().err

@@ -1,0 +1,214 @@
+import numpy as np
+import pytest
+import torch
+
+from qantara.data.clips import Normaliser
+from qantara.eval import protocol
+from qantara.eval.protocol import run_episodes, sample_starts
+from qantara.infer.cem import cem
+from qantara.infer.policy import Policy
+from qantara.infer.rollout import (
+    Context,
+    bc_actions,
+    build_cache,
+    euler_actions,
+    rollout,
+    video_inverse_actions,
+)
+from qantara.model.world_model import WorldModel
+
+from .conftest import randomise_zero_init, tiny_config
+
+
+def test_cem_finds_the_minimum_of_a_quadratic():
+    target = torch.tensor([[0.5, -1.0], [2.0, 0.3], [-0.7, 0.0]])  # (H=3, A=2)
+    other = target + 1.0
+
+    def cost(c):  # (E, N, H, A) -> (E, N); episode 1 has another minimum
+        t = torch.stack([target, other])[:, None]
+        return (c - t).pow(2).sum((-1, -2))
+
+    mean, best = cem(
+        cost,
+        2,
+        3,
+        2,
+        candidates=200,
+        elites=20,
+        iterations=15,
+        init_std=1.0,
+        generator=torch.Generator().manual_seed(0),
+    )
+    torch.testing.assert_close(mean[0], target, atol=2e-2, rtol=0)
+    torch.testing.assert_close(mean[1], other, atol=2e-2, rtol=0)
+    assert (best < 1e-3).all()
+
+
+class Spy(torch.nn.Module):
+    """A stand-in predictor: constant action velocity, records what the target block sees."""
+
+    def __init__(self, A=4, D=3, velocity=0.25, z_shift=2.0):
+        super().__init__()
+        self.cfg = type("C", (), {"action_dim": A, "latent_dim": D})()
+        self.v, self.shift, self.calls = velocity, z_shift, []
+
+    def forward(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, **kw):
+        self.calls.append(
+            {
+                "z_in": z_slots[:, -1].clone(),
+                "tau_a": tau_a[:, -1].clone(),
+                "tau_z": tau_z[:, -1].clone(),
+                "a_in": a_slots[:, -1].clone(),
+            }
+        )
+        v = torch.full(a_slots.shape, self.v)
+        return v, z_prev + self.shift
+
+
+def _ctx(R=2, D=3, A=4):
+    return Context(torch.randn(R, 2, D), torch.randn(R, 1, A))
+
+
+@pytest.mark.parametrize("K", [1, 2, 4, 8])
+def test_k_euler_steps_integrate_a_constant_velocity_exactly(K):
+    spy, ctx = Spy(), _ctx()
+    noise = torch.randn(2, 4)
+    a = euler_actions(spy, ctx, ctx.z[:, -1], 0.0, K, noise)
+    torch.testing.assert_close(a, noise + 0.25)
+    assert [c["tau_a"][0].item() for c in spy.calls] == pytest.approx([k / K for k in range(K)])
+
+
+def test_bc_holds_the_state_slot_at_z_t_with_tau_z_zero():
+    spy, ctx = Spy(), _ctx()
+    bc_actions(spy, ctx, 2, torch.zeros(2, 4))
+    for c in spy.calls:
+        torch.testing.assert_close(c["z_in"], ctx.z[:, -1])
+        assert (c["tau_z"] == 0).all()
+
+
+def test_video_inverse_feeds_the_predicted_latent_at_tau_z_one():
+    spy, ctx = Spy(), _ctx()
+    noise, video_noise = torch.randn(2, 4), torch.randn(2, 4)
+    a, z_hat = video_inverse_actions(spy, ctx, 2, noise, video_noise)
+    first, rest = spy.calls[0], spy.calls[1:]
+    assert (first["tau_a"] == 0).all() and (first["tau_z"] == 0).all()
+    torch.testing.assert_close(first["a_in"], video_noise)  # the action slot is pure noise
+    torch.testing.assert_close(z_hat, ctx.z[:, -1] + 2.0)
+    assert len(rest) == 2
+    for c in rest:
+        torch.testing.assert_close(c["z_in"], z_hat)
+        assert (c["tau_z"] == 1).all()
+    torch.testing.assert_close(a, noise + 0.25 * 2 / 2)
+
+
+def _random_model(seed=0):
+    torch.manual_seed(seed)
+    cfg = tiny_config()
+    model = randomise_zero_init(WorldModel(cfg)).eval()
+    return model, cfg
+
+
+@pytest.mark.parametrize("history, steps", [(1, 1), (2, 3), (3, 4)])
+def test_cached_and_full_rollouts_agree(history, steps):
+    model, cfg = _random_model()
+    pred = model.predictor
+    R, H, A, D = 6, 5, cfg.predictor.action_dim, cfg.predictor.latent_dim
+    g = torch.Generator().manual_seed(1)
+    z = torch.randn(R, history, D, generator=g)
+    a = torch.randn(R, history - 1, A, generator=g)
+    acts = torch.randn(R, H, A, generator=g)
+    xi = torch.randn(H, max(steps - 1, 0), R, D, generator=g)
+    with torch.no_grad():
+        full = rollout(pred, z, a, acts, steps, 1.0, 3, xi=xi, cached=False)
+        cached = rollout(pred, z, a, acts, steps, 1.0, 3, xi=xi, cached=True)
+        shared = rollout(
+            pred, z, a, acts, steps, 1.0, 3, xi=xi, cached=True, cache=build_cache(pred, z, a)
+        )
+    torch.testing.assert_close(cached, full, atol=1e-5, rtol=0)
+    torch.testing.assert_close(shared, full, atol=1e-5, rtol=0)
+
+
+def _norm(A):
+    return Normaliser({"action": np.zeros(A, np.float32)}, {"action": np.ones(A, np.float32)})
+
+
+def test_cached_and_full_cem_give_the_same_plan_and_elites():
+    model, cfg = _random_model(1)
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 32, 5, 3
+    px = torch.randint(0, 255, (3, 64, 64, 3), dtype=torch.uint8).numpy()
+    goal = torch.randint(0, 255, (3, 64, 64, 3), dtype=torch.uint8).numpy()
+    plans = []
+    for cached in (True, False):
+        pol = Policy(model, cfg, _norm(2), "cem", cached=cached)
+        pol.reset(3, seed=4)
+        pol.act(px, goal)
+        plans.append(pol.last_tokens)
+    torch.testing.assert_close(plans[0], plans[1], atol=1e-5, rtol=0)
+
+
+def test_policy_queues_and_clips_for_every_paradigm():
+    model, cfg = _random_model(2)
+    px = np.random.default_rng(0).integers(0, 255, (2, 64, 64, 3), dtype=np.uint8)
+    for name, replan in (("cem", 25), ("bc", 5), ("video_inverse", 5)):
+        pol = Policy(model, cfg, _norm(2), name, action_low=[-0.1, -0.1], action_high=[0.1, 0.1])
+        pol.reset(2, seed=0)
+        calls = 0
+        for _ in range(30):
+            if not pol.queue:
+                calls += 1
+            a = pol.act(px, px)
+            assert a.shape == (2, 2) and np.abs(a).max() <= 0.1 + 1e-7
+        assert calls == -(-30 // replan)
+    with pytest.raises(ValueError, match="needs goal_pixels"):
+        Policy(model, cfg, _norm(2), "cem").act(px)
+    with pytest.raises(ValueError, match="unknown paradigm"):
+        Policy(model, cfg, _norm(2), "dance")
+
+
+def test_protocol_starts_leave_room_for_the_goal():
+    ep_len = np.array([30, 26, 100, 10])
+    ep_off = np.concatenate([[0], np.cumsum(ep_len)[:-1]])
+    st = sample_starts(ep_len, ep_off, 2000, seed=0)
+    assert (st.step <= ep_len[st.episode] - 26).all()
+    assert (st.goal_rows == st.rows + 25).all()
+    assert (st.rows == ep_off[st.episode] + st.step).all()
+    assert 3 not in st.episode  # too short for a 25-step goal
+    assert set(st.episode) == {0, 1, 2}
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_latency_is_measured_per_env_step(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(protocol.time, "perf_counter", clock)
+
+    class Chunked:  # costs 40 ms per call, one call every 5 steps: 8 ms per step
+        queue = []
+
+        def reset(self, n, seed=0):
+            self.n, self.left = n, 0
+
+        def act(self, px, goal):
+            if self.left == 0:
+                clock.t += 0.040
+                self.left = 5
+            self.left -= 1
+            return np.zeros((self.n, 2), np.float32)
+
+    n = 4
+    data = {
+        "start_state": np.full((n, 2), 20.0),
+        "goal_state": np.full((n, 2), 50.0),
+        "goal_pixels": np.zeros((n, 64, 64, 3), np.uint8),
+        "image_size": 64,
+    }
+    r = run_episodes("tworoom", Chunked(), data, seed=0, progress=False)
+    assert r["ms_per_lockstep"] == pytest.approx(8.0)
+    assert r["ms_per_step"] == pytest.approx(8.0 / n)
+    assert not r["success"].any() and not r["started_solved"].any()
