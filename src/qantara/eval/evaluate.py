@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,7 @@ def evaluate(
             raise ValueError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
     gif_frames = {}
     for name in paradigms:
+        t_start = time.perf_counter()
         per_seed, started, ms, first = [], [], [], []
         for seed in seeds:
             data = load_eval_data(data_path, starts_seed=seed, episodes=episodes)
@@ -79,6 +81,7 @@ def evaluate(
             "episodes": episodes * len(seeds),
             "started_solved": int(sum(started)),
             "ms_per_step": float(np.mean(ms)),
+            "wall_seconds": time.perf_counter() - t_start,
         }
     if len(paradigms) > 1 and "cem" in paradigms and "bc" in paradigms:
         out["latency_ratio_cem_over_bc"] = (
