@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--workers", type=int, default=2)
     c.add_argument("--image-size", type=int, default=64)
-    c.add_argument("--max-steps", type=int, default=100)
+    c.add_argument("--max-steps", type=int, help="episode length (default: the env's)")
     c.add_argument("--results", help="also write the collection rate to this JSON file")
     c.set_defaults(fn=cmd_collect)
 

@@ -19,6 +19,7 @@ class EnvSpec:
     run_episode: Callable[..., dict]
     action_dim: int
     description: str
+    episode_steps: int = 100  # default episode length of the collector
 
 
 _REGISTRY: dict[str, EnvSpec] = {}
@@ -62,5 +63,29 @@ register(
         _tworoom_episode,
         2,
         "PLDM Two-Room navigation, noisy door-then-target expert",
+    )
+)
+
+
+def _make_reacher(**kw):
+    from .reacher import ReacherEnv
+
+    return ReacherEnv(**kw)
+
+
+def _reacher_episode(env, rng, max_steps):
+    from .reacher import collect_episode
+
+    return collect_episode(env, rng, max_steps)
+
+
+register(
+    EnvSpec(
+        "reacher",
+        _make_reacher,
+        _reacher_episode,
+        2,
+        "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps",
+        episode_steps=200,
     )
 )

@@ -1,0 +1,95 @@
+import h5py
+import hdf5plugin  # noqa: F401  (blosc filter for reading pixels)
+import numpy as np
+import pytest
+
+from qantara.data.collect import collect
+from qantara.envs.reacher import ReacherEnv, ReacherExpert, inverse_kinematics, wrap
+
+
+@pytest.fixture(scope="module")
+def reacher_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("reacher") / "reacher.h5"
+    collect("reacher", 6, path, seed=2, workers=1, max_steps=80, progress=False)
+    return path
+
+
+def test_same_seed_same_bytes(reacher_file, tmp_path):
+    again = tmp_path / "again.h5"
+    collect("reacher", 6, again, seed=2, workers=2, max_steps=80, progress=False)
+    with h5py.File(reacher_file) as a, h5py.File(again) as b:
+        for col in ("pixels", "action", "state"):
+            assert a[col][()].tobytes() == b[col][()].tobytes()
+
+
+def test_success_on_hand_placed_states_with_shoulder_wrap():
+    env = ReacherEnv(render_pixels=False)
+    env.reset(seed=0)
+    env.set_goal_state([0.5, -1.0, 0, 0, 0.1, 0.1])
+    env.set_state([0.5 + 0.04, -1.0 - 0.04, 0, 0, 0.1, 0.1])
+    assert env.is_success()
+    env.set_state([0.5 + 0.06, -1.0, 0, 0, 0.1, 0.1])
+    assert not env.is_success()
+    env.set_state([0.5 + 2 * np.pi + 0.01, -1.0, 0, 0, 0.1, 0.1])  # a full turn: same pose
+    assert env.is_success()
+    env.set_state([0.5, -1.0 + 0.06, 0, 0, 0.1, 0.1])
+    assert not env.is_success()
+    assert wrap(np.pi + 0.1) == pytest.approx(-np.pi + 0.1)
+
+
+def test_inverse_kinematics_reaches_the_point():
+    rng = np.random.default_rng(0)
+    env = ReacherEnv(render_pixels=False)
+    env.reset(seed=0)
+    for _ in range(20):
+        r, th = rng.uniform(0.05, 0.22), rng.uniform(-np.pi, np.pi)
+        point = np.array([r * np.cos(th), r * np.sin(th)])
+        q = inverse_kinematics(point, np.zeros(2))
+        assert abs(q[1]) <= 2.79
+        env.set_state([q[0], q[1], 0, 0, 0, 0])
+        np.testing.assert_allclose(env.fingertip(), point, atol=1e-6)
+
+
+def test_expert_reaches_fresh_targets():
+    env = ReacherEnv(render_pixels=False)
+    rng = np.random.default_rng(1)
+    reached = 0
+    for ep in range(30):
+        env.reset(seed=ep)
+        expert = ReacherExpert(env, rng, noise=0.0)
+        expert.aim_at_point(env.target())
+        for _ in range(200):
+            env.step(expert())
+            if np.linalg.norm(env.fingertip() - env.target()) < 0.025:  # target + finger radius
+                reached += 1
+                break
+    assert reached / 30 >= 0.9
+
+
+def test_replaying_recorded_actions_reaches_the_recorded_qpos(reacher_file):
+    with h5py.File(reacher_file) as f:
+        state, action = f["state"][()], f["action"][()]
+        ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
+        px = f["pixels"][7]
+    env = ReacherEnv()
+    env.reset(seed=0)
+    env.set_state(state[7])
+    assert np.array_equal(env.render(), px)  # the recorded state reproduces the frame
+    env.render_pixels = False
+    rng = np.random.default_rng(0)
+    hits, windows = 0, 60
+    for _ in range(windows):
+        e = rng.integers(len(ep_len))
+        s = ep_off[e] + rng.integers(ep_len[e] - 25)
+        env.set_state(state[s])
+        env.set_goal_state(state[s + 25])
+        for t in range(25):
+            env.step(action[s + t])
+        hits += env.is_success()
+    assert hits / windows >= 0.95
+
+
+def test_bad_state_is_rejected():
+    env = ReacherEnv(render_pixels=False)
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        env.set_state([0.0, 1.0])
