@@ -89,3 +89,44 @@ register(
         episode_steps=200,
     )
 )
+
+
+def _make_pusht(**kw):
+    from .pusht import PushTEnv
+
+    return PushTEnv(**kw)
+
+
+def _make_pusht_fixed(**kw):
+    from .pusht import PushTEnv
+
+    return PushTEnv(task="pusht-fixed", **kw)
+
+
+def _pusht_episode(env, rng, max_steps):
+    from .pusht import collect_episode
+
+    return collect_episode(env, rng, max_steps)
+
+
+register(
+    EnvSpec(
+        "pusht",
+        _make_pusht,
+        _pusht_episode,
+        2,
+        "Push-T (DINO-WM semantics), 50% weak random pushes near the block, "
+        "50% goal-directed edge pushes",
+        episode_steps=200,
+    )
+)
+register(
+    EnvSpec(
+        "pusht-fixed",
+        _make_pusht_fixed,
+        _pusht_episode,
+        2,
+        "Push-T, classic fixed goal pose (256, 256, pi/4), coverage > 0.95",
+        episode_steps=200,
+    )
+)

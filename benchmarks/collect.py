@@ -1,0 +1,111 @@
+"""Collection rate (env steps/s, 2 workers, 64 px pixels) and what the data looks like.
+
+Push-T: how far the block moves and turns over 25-step windows, how many windows
+start already solved. Reacher: the fraction of near-static steps, windows solved
+at the start. Writes results/collect-<env>.json.
+
+    python benchmarks/collect.py pusht --episodes 100
+    python benchmarks/collect.py reacher --episodes 40
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from qantara import envs
+from qantara.data.collect import collect
+
+GOAL = 25
+
+
+def windows(ep_len, ep_off):
+    for n, off in zip(ep_len, ep_off):
+        for s in range(n - GOAL):
+            yield off + s
+
+
+def pusht_stats(f) -> dict:
+    from qantara.envs.pusht import PushTEnv, wrap
+
+    st = f["state"][()]
+    rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
+    move = np.linalg.norm(st[rows + GOAL, 2:4] - st[rows, 2:4], axis=1)
+    turn = np.degrees(np.abs(wrap(st[rows + GOAL, 4] - st[rows, 4])))
+    env = PushTEnv()
+    env.reset(seed=0)
+    solved = 0
+    for r in rows:
+        env.set_goal_state(st[r + GOAL])
+        a, g = st[r], st[r + GOAL]
+        solved += (np.linalg.norm(a[:4] - g[:4]) < 20) and abs(wrap(a[4] - g[4])) < np.pi / 9
+    coll = f["collector"][()]
+    return {
+        "windows": len(rows),
+        "block_move_px": {"median": float(np.median(move)), "p90": float(np.percentile(move, 90))},
+        "block_turn_deg": {"median": float(np.median(turn)), "p90": float(np.percentile(turn, 90))},
+        "windows_moving_over_20px_or_20deg": float(np.mean((move > 20) | (turn > 20))),
+        "windows_started_solved": float(solved / len(rows)),
+        "goal_directed_episode_fraction": float(coll[f["ep_offset"][()]].mean()),
+    }
+
+
+def reacher_stats(f) -> dict:
+    from qantara.envs.reacher import TOLERANCE, wrap
+
+    st = f["state"][()]
+    rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
+    speed = np.abs(st[:, 2:4]).max(1)
+    solved = np.all(np.abs(wrap(st[rows, :2] - st[rows + GOAL, :2])) < TOLERANCE, axis=1)
+    return {
+        "windows": len(rows),
+        "near_static_step_fraction_qvel_below_0.1": float(np.mean(speed < 0.1)),
+        "near_static_step_fraction_qvel_below_0.5": float(np.mean(speed < 0.5)),
+        "windows_started_solved": float(solved.mean()),
+        "shoulder_range_rad": [float(st[:, 0].min()), float(st[:, 0].max())],
+    }
+
+
+STATS = {"pusht": pusht_stats, "reacher": reacher_stats}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("env", choices=envs.names())
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "data.h5"
+        steps = envs.spec(args.env).episode_steps
+        rate = collect(
+            args.env,
+            args.episodes,
+            path,
+            seed=0,
+            workers=args.workers,
+            image_size=64,
+            max_steps=steps,
+        )
+        doc = {"command": "python benchmarks/collect.py " + shlex.join(sys.argv[1:]), **rate}
+        doc.pop("path")
+        doc["bytes_per_row"] = path.stat().st_size / (rate["env_steps"] + rate["episodes"])
+        if args.env in STATS:
+            with h5py.File(path) as f:
+                doc["data"] = STATS[args.env](f)
+    out = Path(args.out or f"results/collect-{args.env}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2))
+    print(json.dumps(doc, indent=2))
+
+
+if __name__ == "__main__":
+    main()
