@@ -33,19 +33,17 @@ def windows(ep_len, ep_off):
 
 
 def pusht_stats(f) -> dict:
-    from qantara.envs.pusht import PushTEnv, wrap
+    from qantara.envs.pusht import ANGLE_TOL, POS_TOL, wrap
 
     st = f["state"][()]
     rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
     move = np.linalg.norm(st[rows + GOAL, 2:4] - st[rows, 2:4], axis=1)
     turn = np.degrees(np.abs(wrap(st[rows + GOAL, 4] - st[rows, 4])))
-    env = PushTEnv()
-    env.reset(seed=0)
-    solved = 0
-    for r in rows:
-        env.set_goal_state(st[r + GOAL])
-        a, g = st[r], st[r + GOAL]
-        solved += (np.linalg.norm(a[:4] - g[:4]) < 20) and abs(wrap(a[4] - g[4])) < np.pi / 9
+    a, g = st[rows], st[rows + GOAL]  # the env's success test, vectorised
+    solved = np.sum(
+        (np.linalg.norm(a[:, :4] - g[:, :4], axis=1) < POS_TOL)
+        & (np.abs(wrap(a[:, 4] - g[:, 4])) < ANGLE_TOL)
+    )
     coll = f["collector"][()]
     return {
         "windows": len(rows),

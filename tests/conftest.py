@@ -42,3 +42,34 @@ def randomise_zero_init(model, std=0.05, seed=0):
             if p.abs().sum() == 0:
                 p.copy_(torch.randn(p.shape, generator=g) * std)
     return model
+
+
+def replay_hit_rate(env, data_path, windows: int = 60, seed: int = 0) -> float:
+    """Fraction of random 25-step windows in which replaying the recorded actions from
+    the recorded start state satisfies the env's success test for the state 25 later."""
+    import h5py
+    import hdf5plugin  # noqa: F401  (blosc filter)
+    import numpy as np
+
+    with h5py.File(data_path) as f:
+        state, action = f["state"][()], f["action"][()]
+        ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for _ in range(windows):
+        e = rng.integers(len(ep_len))
+        s = ep_off[e] + rng.integers(ep_len[e] - 25)
+        env.set_state(state[s])
+        env.set_goal_state(state[s + 25])
+        for t in range(25):
+            env.step(action[s + t])
+        hits += env.is_success()
+    return hits / windows
+
+
+def same_bytes(path_a, path_b, columns=("pixels", "action", "state")) -> bool:
+    import h5py
+    import hdf5plugin  # noqa: F401
+
+    with h5py.File(path_a) as a, h5py.File(path_b) as b:
+        return all(a[c][()].tobytes() == b[c][()].tobytes() for c in columns)

@@ -7,6 +7,8 @@ from qantara import envs
 from qantara.data.collect import collect
 from qantara.envs.pusht import AGENT_RADIUS, BOARD, FIXED_GOAL, PushTEnv, coverage, tee_world
 
+from .conftest import replay_hit_rate, same_bytes
+
 
 @pytest.fixture(scope="module")
 def pusht_file(tmp_path_factory):
@@ -18,10 +20,9 @@ def pusht_file(tmp_path_factory):
 def test_same_seed_same_bytes(pusht_file, tmp_path):
     again = tmp_path / "again.h5"
     collect("pusht", 8, again, seed=4, workers=2, max_steps=100, progress=False)
-    with h5py.File(pusht_file) as a, h5py.File(again) as b:
-        for col in ("pixels", "action", "state"):
-            assert a[col][()].tobytes() == b[col][()].tobytes()
-        assert set(a["collector"][()]) == {0, 1}  # both collectors are in the mix
+    assert same_bytes(pusht_file, again)
+    with h5py.File(pusht_file) as f:
+        assert set(f["collector"][()]) == {0, 1}  # both collectors are in the mix
 
 
 def test_success_on_hand_placed_states_with_angle_wrap():
@@ -73,24 +74,12 @@ def test_agent_and_block_never_leave_the_board():
 
 def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
     with h5py.File(pusht_file) as f:
-        state, action = f["state"][()], f["action"][()]
-        ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
-        px = f["pixels"][9]
+        state, px = f["state"][9], f["pixels"][9]
     env = PushTEnv()
     env.reset(seed=0)
-    env.set_state(state[9])
-    assert np.array_equal(env.render(), px)
-    rng = np.random.default_rng(0)
-    hits, windows = 0, 60
-    for _ in range(windows):
-        e = rng.integers(len(ep_len))
-        s = ep_off[e] + rng.integers(ep_len[e] - 25)
-        env.set_state(state[s])
-        env.set_goal_state(state[s + 25])
-        for t in range(25):
-            env.step(action[s + t])
-        hits += env.is_success()
-    assert hits / windows >= 0.95
+    env.set_state(state)
+    assert np.array_equal(env.render(), px)  # the recorded state reproduces the frame
+    assert replay_hit_rate(env, pusht_file) >= 0.95
 
 
 def test_bad_state_is_rejected():

@@ -6,6 +6,8 @@ import pytest
 from qantara.data.collect import collect
 from qantara.envs.reacher import ReacherEnv, ReacherExpert, inverse_kinematics, wrap
 
+from .conftest import replay_hit_rate, same_bytes
+
 
 @pytest.fixture(scope="module")
 def reacher_file(tmp_path_factory):
@@ -17,9 +19,7 @@ def reacher_file(tmp_path_factory):
 def test_same_seed_same_bytes(reacher_file, tmp_path):
     again = tmp_path / "again.h5"
     collect("reacher", 6, again, seed=2, workers=2, max_steps=80, progress=False)
-    with h5py.File(reacher_file) as a, h5py.File(again) as b:
-        for col in ("pixels", "action", "state"):
-            assert a[col][()].tobytes() == b[col][()].tobytes()
+    assert same_bytes(reacher_file, again)
 
 
 def test_success_on_hand_placed_states_with_shoulder_wrap():
@@ -68,25 +68,13 @@ def test_expert_reaches_fresh_targets():
 
 def test_replaying_recorded_actions_reaches_the_recorded_qpos(reacher_file):
     with h5py.File(reacher_file) as f:
-        state, action = f["state"][()], f["action"][()]
-        ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
-        px = f["pixels"][7]
+        state, px = f["state"][7], f["pixels"][7]
     env = ReacherEnv()
     env.reset(seed=0)
-    env.set_state(state[7])
+    env.set_state(state)
     assert np.array_equal(env.render(), px)  # the recorded state reproduces the frame
     env.render_pixels = False
-    rng = np.random.default_rng(0)
-    hits, windows = 0, 60
-    for _ in range(windows):
-        e = rng.integers(len(ep_len))
-        s = ep_off[e] + rng.integers(ep_len[e] - 25)
-        env.set_state(state[s])
-        env.set_goal_state(state[s + 25])
-        for t in range(25):
-            env.step(action[s + t])
-        hits += env.is_success()
-    assert hits / windows >= 0.95
+    assert replay_hit_rate(env, reacher_file) >= 0.95
 
 
 def test_bad_state_is_rejected():

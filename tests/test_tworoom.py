@@ -6,6 +6,8 @@ from qantara import envs
 from qantara.data.collect import collect
 from qantara.envs.tworoom import WORLD, TwoRoomEnv, move
 
+from .conftest import replay_hit_rate, same_bytes
+
 
 def test_registry_makes_tworoom_and_rejects_unknown():
     env = envs.make("tworoom", image_size=224)
@@ -20,10 +22,8 @@ def test_same_seed_same_bytes_regardless_of_workers(tmp_path):
     collect("tworoom", 6, a, seed=5, workers=1, max_steps=30, progress=False)
     collect("tworoom", 6, b, seed=5, workers=2, max_steps=30, progress=False)
     collect("tworoom", 6, c, seed=6, workers=1, max_steps=30, progress=False)
-    with h5py.File(a) as fa, h5py.File(b) as fb, h5py.File(c) as fc:
-        for col in ("pixels", "action", "state"):
-            assert fa[col][()].tobytes() == fb[col][()].tobytes()
-        assert fa["pixels"][()].tobytes() != fc["pixels"][()].tobytes()
+    assert same_bytes(a, b)
+    assert not same_bytes(a, c, columns=("pixels",))
 
 
 def test_success_on_hand_placed_states():
@@ -79,22 +79,9 @@ def test_expert_reaches_its_first_target_in_most_episodes(tworoom_file):
 
 
 def test_replaying_recorded_actions_reaches_the_recorded_goal(tworoom_file):
-    with h5py.File(tworoom_file) as f:
-        state, action = f["state"][()], f["action"][()]
-        ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
-    rng = np.random.default_rng(0)
     env = TwoRoomEnv()
     env.reset(seed=0)
-    hits, windows = 0, 100
-    for _ in range(windows):
-        e = rng.integers(len(ep_len))
-        s = ep_off[e] + rng.integers(ep_len[e] - 25)
-        env.set_state(state[s])
-        env.set_goal_state(state[s + 25])
-        for t in range(25):
-            env.step(action[s + t])
-        hits += env.is_success()
-    assert hits / windows >= 0.95
+    assert replay_hit_rate(env, tworoom_file, windows=100) >= 0.95
 
 
 def test_rendered_frame_matches_recorded_pixels(tworoom_file):

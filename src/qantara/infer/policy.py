@@ -34,6 +34,10 @@ class Paradigm:
     def tokens(self, z: torch.Tensor, a: torch.Tensor, z_goal, g: torch.Generator):
         raise NotImplementedError
 
+    def context(self, z: torch.Tensor, a: torch.Tensor) -> Context:
+        pred = self.model.predictor
+        return Context(z, a, build_cache(pred, z, a) if self.cached else None)
+
 
 class CEMPlanning(Paradigm):
     name = "cem"
@@ -83,9 +87,8 @@ class BehaviourCloning(Paradigm):
 
     def tokens(self, z, a, z_goal, g):
         pred = self.model.predictor
-        ctx = Context(z, a, build_cache(pred, z, a) if self.cached else None)
         noise = torch.randn(z.shape[0], pred.cfg.action_dim, generator=g).to(z)
-        return bc_actions(pred, ctx, self.plan.action_steps, noise)[:, None]
+        return bc_actions(pred, self.context(z, a), self.plan.action_steps, noise)[:, None]
 
 
 class VideoInverse(Paradigm):
@@ -93,12 +96,12 @@ class VideoInverse(Paradigm):
     context_frames = 2
 
     def tokens(self, z, a, z_goal, g):
-        pred = self.model.predictor
-        ctx = Context(z, a, build_cache(pred, z, a) if self.cached else None)
-        shape = (z.shape[0], pred.cfg.action_dim)
+        shape = (z.shape[0], self.model.predictor.cfg.action_dim)
         noise = torch.randn(shape, generator=g).to(z)
         video_noise = torch.randn(shape, generator=g).to(z)
-        acts, _ = video_inverse_actions(pred, ctx, self.plan.action_steps, noise, video_noise)
+        acts, _ = video_inverse_actions(
+            self.model.predictor, self.context(z, a), self.plan.action_steps, noise, video_noise
+        )
         return acts[:, None]
 
 
