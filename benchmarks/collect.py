@@ -22,6 +22,7 @@ import numpy as np
 
 from qantara import envs
 from qantara.data.collect import collect
+from qantara.data.stats import started_solved
 
 GOAL = 25
 
@@ -79,11 +80,15 @@ def main() -> None:
     ap.add_argument("env", choices=envs.names())
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--render-every", type=int, help="cube: render 1 row in k")
+    ap.add_argument("--look", choices=["fast", "original"], help="cube: rendering look")
     ap.add_argument("--out")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "data.h5"
         steps = envs.spec(args.env).episode_steps
+        kw = {"render_every": args.render_every} if args.render_every else {}
+        env_kw = {"look": args.look} if args.look else {}
         rate = collect(
             args.env,
             args.episodes,
@@ -92,13 +97,17 @@ def main() -> None:
             workers=args.workers,
             image_size=64,
             max_steps=steps,
+            collector_kwargs=kw,
+            env_kwargs=env_kw,
         )
         doc = {"command": "python benchmarks/collect.py " + shlex.join(sys.argv[1:]), **rate}
         doc.pop("path")
         doc["bytes_per_row"] = path.stat().st_size / (rate["env_steps"] + rate["episodes"])
+        doc["data"] = {}
         if args.env in STATS:
             with h5py.File(path) as f:
                 doc["data"] = STATS[args.env](f)
+        doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
     out = Path(args.out or f"results/collect-{args.env}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2))

@@ -19,8 +19,11 @@ def _write_json(path: str | Path, doc: dict) -> None:
 
 
 def cmd_collect(args) -> int:
+    from . import envs
     from .data.collect import collect
 
+    steps = args.max_steps or envs.spec(args.env).episode_steps
+    kw = {"render_every": args.render_every} if args.render_every else {}
     stats = collect(
         args.env,
         args.episodes,
@@ -28,7 +31,8 @@ def cmd_collect(args) -> int:
         seed=args.seed,
         workers=args.workers,
         image_size=args.image_size,
-        max_steps=args.max_steps,
+        max_steps=steps,
+        collector_kwargs=kw,
     )
     print(
         f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
@@ -78,6 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--workers", type=int, default=2)
     c.add_argument("--image-size", type=int, default=64)
     c.add_argument("--max-steps", type=int, help="episode length (default: the env's)")
+    c.add_argument(
+        "--render-every",
+        type=int,
+        help="cube: render only rows with step %% k == 0 (the frames clips with frameskip k read)",
+    )
     c.add_argument("--results", help="also write the collection rate to this JSON file")
     c.set_defaults(fn=cmd_collect)
 
@@ -108,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
     try:
         return args.fn(args)
-    except (ValueError, FileNotFoundError, KeyError) as e:
+    except (ValueError, FileNotFoundError, KeyError, TypeError) as e:
         print(f"qantara {args.cmd}: error: {e}", file=sys.stderr)
         return 2
 

@@ -103,6 +103,7 @@ class ClipDataset(torch.utils.data.Dataset):
             raw_action = cols["action"][()].astype(np.float32)
             self.columns = {n: (d.shape, d.dtype) for n, d in cols.items()}
             extra = {n: cols[n][()] for n in NORMALISED[1:] if n in cols}
+            rendered = cols["rendered"][()].astype(bool) if "rendered" in cols else None
             px = cols["pixels"]
             self.image_shape = px.shape[1:]
             self._pixels_mem = px[()] if px.size <= max_memory_bytes else None
@@ -115,6 +116,13 @@ class ClipDataset(torch.utils.data.Dataset):
         self.action = np.nan_to_num(act, nan=0.0).astype(np.float32)  # last rows -> 0
         starts = [off + np.arange(n - self.span + 1) for off, n in zip(self.ep_offset, self.ep_len)]
         self.starts = np.concatenate(starts).astype(np.int64)
+        if rendered is not None:  # datasets that rendered only some rows: clips on those
+            frames = self.starts[:, None] + self.fs * np.arange(self.T)[None]
+            self.starts = self.starts[rendered[frames].all(1)]
+            if len(self.starts) == 0:
+                raise DatasetError(
+                    f"{self.path}: no clip has all {self.T} frames rendered (column 'rendered')"
+                )
         self._h5 = None
 
     def _load_or_fit_stats(self, columns: dict[str, np.ndarray]) -> Normaliser:

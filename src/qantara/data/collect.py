@@ -22,18 +22,18 @@ _worker_env = None
 _worker_args: tuple = ()
 
 
-def _init_worker(env_name: str, env_kwargs: dict, max_steps: int) -> None:
+def _init_worker(env_name: str, env_kwargs: dict, max_steps: int, collector_kwargs: dict) -> None:
     global _worker_env, _worker_args
     os.environ.setdefault("LP_NUM_THREADS", "1")  # one render thread per process (MuJoCo)
     _worker_env = envs.make(env_name, **env_kwargs)
-    _worker_args = (env_name, max_steps)
+    _worker_args = (env_name, max_steps, collector_kwargs)
 
 
 def _run(job: tuple[int, int]) -> dict:
     seed, index = job
-    env_name, max_steps = _worker_args
+    env_name, max_steps, collector_kwargs = _worker_args
     rng = np.random.default_rng([seed, index])
-    return envs.spec(env_name).run_episode(_worker_env, rng, max_steps)
+    return envs.spec(env_name).run_episode(_worker_env, rng, max_steps, **collector_kwargs)
 
 
 def collect(
@@ -45,20 +45,24 @@ def collect(
     image_size: int = 64,
     max_steps: int = 200,
     progress: bool = True,
+    collector_kwargs: dict | None = None,
+    env_kwargs: dict | None = None,
 ) -> dict:
     """Generate `episodes` episodes with the env's collector; returns summary stats."""
+    collector_kwargs = collector_kwargs or {}
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     spec = envs.spec(env_name)
-    env_kwargs = {"image_size": image_size}
+    env_kwargs = {"image_size": image_size, **(env_kwargs or {})}
     attrs = {
         "env": env_name,
         "seed": seed,
         "image_size": image_size,
         "collector": spec.description,
         "env_kwargs": json.dumps(env_kwargs),
+        "collector_kwargs": json.dumps(collector_kwargs),
     }
     jobs = [(seed, i) for i in range(episodes)]
     t0 = time.perf_counter()
@@ -66,12 +70,14 @@ def collect(
     bar = tqdm(total=episodes, desc=f"collect {env_name}", unit="ep", disable=not progress)
     with EpisodeWriter(out, attrs) as writer:
         if workers == 1:
-            _init_worker(env_name, env_kwargs, max_steps)
+            _init_worker(env_name, env_kwargs, max_steps, collector_kwargs)
             results = map(_run, jobs)
             pool = None
         else:
             ctx = mp.get_context("spawn")
-            pool = ctx.Pool(workers, _init_worker, (env_name, env_kwargs, max_steps))
+            pool = ctx.Pool(
+                workers, _init_worker, (env_name, env_kwargs, max_steps, collector_kwargs)
+            )
             results = pool.imap(_run, jobs, chunksize=4)
         try:
             for ep in results:

@@ -26,9 +26,10 @@ class EnvSpec:
         cls = getattr(importlib.import_module(self.module), self.env_class)
         return cls(**{**self.env_kwargs, **kwargs})
 
-    def run_episode(self, env, rng, max_steps: int) -> dict:
+    def run_episode(self, env, rng, max_steps: int, **collector_kwargs) -> dict:
         """One collector episode: per-row arrays (pixels, action with a NaN last row, state...)."""
-        return importlib.import_module(self.module).collect_episode(env, rng, max_steps)
+        fn = importlib.import_module(self.module).collect_episode
+        return fn(env, rng, max_steps, **collector_kwargs)
 
 
 _REGISTRY: dict[str, EnvSpec] = {}
@@ -91,6 +92,16 @@ register(
         "ReacherEnv",
         2,
         "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps",
+        episode_steps=200,
+    )
+)
+register(
+    EnvSpec(
+        "cube",
+        "qantara.envs.cube",
+        "CubeEnv",
+        5,
+        "OGBench visual-cube-single, ogbench's plan oracle (noise 0.1, smoothing 0.5)",
         episode_steps=200,
     )
 )

@@ -16,7 +16,8 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import envs
-from ..data.hdf5 import DatasetError, list_columns, validate
+from ..data.hdf5 import DatasetError, validate
+from ..data.stats import window_starts
 
 GOAL_OFFSET = 25
 BUDGET = 50
@@ -31,19 +32,25 @@ class EpisodeStarts:
 
 
 def sample_starts(
-    ep_len: np.ndarray, ep_offset: np.ndarray, n: int, seed: int, goal_offset: int = GOAL_OFFSET
+    ep_len: np.ndarray,
+    ep_offset: np.ndarray,
+    n: int,
+    seed: int,
+    goal_offset: int = GOAL_OFFSET,
+    rendered: np.ndarray | None = None,
 ) -> EpisodeStarts:
-    """Uniform over every valid (episode, s) with s <= ep_len - 1 - goal_offset."""
-    valid = np.maximum(np.asarray(ep_len) - goal_offset, 0)  # number of valid s per episode
-    if valid.sum() == 0:
-        raise DatasetError(f"no episode is longer than the goal offset {goal_offset}")
-    rng = np.random.default_rng(seed)
-    flat = rng.choice(int(valid.sum()), size=n, replace=valid.sum() < n)
-    cum = np.cumsum(valid)
-    ep = np.searchsorted(cum, flat, side="right")
-    s = flat - np.concatenate([[0], cum[:-1]])[ep]
-    rows = ep_offset[ep] + s
-    return EpisodeStarts(rows, rows + goal_offset, ep, s)
+    """Uniform over every valid (episode, s) with s <= ep_len - 1 - goal_offset (and, for
+    datasets that rendered only some rows, with start and goal frames rendered)."""
+    ep_len, ep_offset = np.asarray(ep_len), np.asarray(ep_offset)
+    rows = window_starts(ep_len, ep_offset, goal_offset)
+    if rendered is not None:
+        rendered = np.asarray(rendered).astype(bool)
+        rows = rows[rendered[rows] & rendered[rows + goal_offset]]
+    if len(rows) == 0:
+        raise DatasetError(f"no episode start leaves room for a goal {goal_offset} steps later")
+    rows = rows[np.random.default_rng(seed).choice(len(rows), size=n, replace=len(rows) < n)]
+    ep = np.searchsorted(ep_offset, rows, side="right") - 1
+    return EpisodeStarts(rows, rows + goal_offset, ep, rows - ep_offset[ep])
 
 
 def load_eval_data(path, starts_seed: int, episodes: int):
@@ -51,15 +58,14 @@ def load_eval_data(path, starts_seed: int, episodes: int):
     with h5py.File(path, "r") as f:
         cols = validate(path, f, min_len=1, state_columns=("state",))
         ep_len, ep_off = cols["ep_len"][()], cols["ep_offset"][()]
-        st = sample_starts(ep_len, ep_off, episodes, starts_seed)
+        rendered = cols["rendered"][()] if "rendered" in cols else None
+        st = sample_starts(ep_len, ep_off, episodes, starts_seed, rendered=rendered)
         order = np.argsort(st.goal_rows)
         goal_px = np.empty((episodes,) + cols["pixels"].shape[1:], np.uint8)
         goal_px[order] = cols["pixels"][np.sort(st.goal_rows)]  # h5py needs increasing rows
         state = cols["state"][()]
         env_name = f.attrs.get("env", None)
         image_size = int(f.attrs.get("image_size", cols["pixels"].shape[1]))
-        cols_seen = list_columns(f)
-        extra = {k: cols_seen[k][()] for k in ("target",) if k in cols_seen}
     return {
         "starts": st,
         "start_state": state[st.rows],
@@ -67,7 +73,6 @@ def load_eval_data(path, starts_seed: int, episodes: int):
         "goal_pixels": goal_px,
         "env": env_name,
         "image_size": image_size,
-        "extra": extra,
     }
 
 

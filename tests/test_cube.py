@@ -1,0 +1,104 @@
+import h5py
+import hdf5plugin  # noqa: F401  (blosc filter for reading pixels)
+import numpy as np
+import pytest
+
+from qantara.data.clips import ClipDataset
+from qantara.data.collect import collect
+from qantara.data.stats import started_solved
+from qantara.envs.cube import SUCCESS_RADIUS, CubeEnv
+from qantara.eval.protocol import load_eval_data
+
+from .conftest import replay_hit_rate, same_bytes
+
+
+@pytest.fixture(scope="module")
+def cube_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cube") / "cube.h5"
+    collect(
+        "cube",
+        2,
+        path,
+        seed=1,
+        workers=1,
+        max_steps=60,
+        progress=False,
+        collector_kwargs={"render_every": 5},
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = CubeEnv(render_pixels=False)
+    e.reset(seed=0)
+    return e
+
+
+def test_same_seed_same_bytes(cube_file, tmp_path):
+    again = tmp_path / "again.h5"
+    collect(
+        "cube",
+        2,
+        again,
+        seed=1,
+        workers=2,
+        max_steps=60,
+        progress=False,
+        collector_kwargs={"render_every": 5},
+    )
+    assert same_bytes(cube_file, again)
+
+
+def test_success_is_cube_position_within_4cm(env):
+    state = env.get_state()
+    goal = state.copy()
+    env.set_state(state)
+    env.set_goal_state(goal)
+    assert env.is_success()
+    moved = goal.copy()
+    moved[14] += 0.9 * SUCCESS_RADIUS
+    env.set_goal_state(moved)
+    assert env.is_success()
+    moved[14] += 0.2 * SUCCESS_RADIUS
+    env.set_goal_state(moved)
+    assert not env.is_success()
+    turned = goal.copy()
+    turned[17:21] = [0.0, 0.0, 0.0, 1.0]  # another orientation: position only counts
+    env.set_goal_state(turned)
+    assert env.is_success()
+
+
+def test_only_rendered_frames_are_used(cube_file):
+    with h5py.File(cube_file) as f:
+        rendered, step = f["rendered"][()].astype(bool), f["step_idx"][()]
+        px = f["pixels"][()]
+    assert np.array_equal(rendered, step % 5 == 0)
+    assert px[~rendered].max() == 0 and px[rendered].max() > 0
+    ds = ClipDataset(cube_file)
+    assert (step[ds.starts] % 5 == 0).all()
+    data = load_eval_data(cube_file, starts_seed=0, episodes=10)
+    assert rendered[data["starts"].rows].all() and rendered[data["starts"].goal_rows].all()
+
+
+def test_started_solved_windows_are_counted(cube_file, env):
+    stats = started_solved("cube", cube_file)
+    with h5py.File(cube_file) as f:
+        st, step = f["state"][()], f["step_idx"][()]
+        ep_len = f["ep_len"][()]
+    rows = [r for r in range(len(st)) if step[r] % 5 == 0 and step[r] + 25 < ep_len[0]]
+    manual = sum(np.linalg.norm(st[r, 14:17] - st[r + 25, 14:17]) <= SUCCESS_RADIUS for r in rows)
+    assert stats["windows"] == len(rows) and stats["started_solved"] == manual
+
+
+def test_replaying_recorded_actions_reaches_the_recorded_cube_pose(cube_file, env):
+    assert replay_hit_rate(env, cube_file, windows=20) >= 0.95
+
+
+def test_rendered_frame_matches_the_recorded_state(cube_file):
+    with h5py.File(cube_file) as f:
+        state, px = f["state"][10], f["pixels"][10]
+    e = CubeEnv()
+    e.reset(seed=0)
+    e.set_state(state)
+    assert np.abs(e.render().astype(int) - px).max() <= 2
