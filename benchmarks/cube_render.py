@@ -57,7 +57,7 @@ def main() -> None:
         },
     }
     diffs = []
-    for i in range(args.steps):  # the same states under both looks
+    for _ in range(args.steps):  # the same states under both looks
         fast.step(rng.uniform(-1, 1, 5))
         orig.set_state(fast.get_state())
         diffs.append(np.abs(fast.render().astype(float) - orig.render()).mean())
