@@ -167,10 +167,13 @@ class Policy:
         if not self.queue:
             if self.needs_goal and goal_pixels is None:
                 raise ValueError(f"paradigm {self.paradigm.name!r} needs goal_pixels")
-            z = self.encode(pixels)
-            self._update_context(z)
-            z_goal = self.encode(goal_pixels) if self.needs_goal else None
-            tokens = self.paradigm.tokens(self.z_hist, self.a_hist, z_goal, self.g)
+            # bf16 on CUDA (the paper's inference precision); full precision on CPU
+            on_cuda = str(self.device).startswith("cuda")
+            with torch.autocast("cuda", dtype=torch.bfloat16, enabled=on_cuda):
+                z = self.encode(pixels)
+                self._update_context(z)
+                z_goal = self.encode(goal_pixels) if self.needs_goal else None
+                tokens = self.paradigm.tokens(self.z_hist, self.a_hist, z_goal, self.g)
             self.last_tokens = tokens
             self.queue = list(self.to_raw(tokens).transpose(1, 0, 2))
         return self.queue.pop(0)
