@@ -96,16 +96,22 @@ def evaluate(
 def write_gif(
     path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[np.ndarray]]], scale: int = 3
 ) -> None:
-    """Rows = paradigms, columns = recorded episodes; each tile is observation | goal."""
+    """Rows = paradigms (labelled), columns = recorded episodes; each tile is observation | goal."""
     import imageio.v2 as imageio
+    from PIL import Image, ImageDraw
 
     names = list(frames_by_paradigm)
     T = min(len(ep) for eps in frames_by_paradigm.values() for ep in eps)
     video = []
     for t in range(T):
-        rows = [np.concatenate([ep[t] for ep in frames_by_paradigm[n]], axis=1) for n in names]
-        img = np.concatenate(rows, axis=0)
-        video.append(img.repeat(scale, 0).repeat(scale, 1))
+        rows = []
+        for n in names:
+            row = np.concatenate([ep[t] for ep in frames_by_paradigm[n]], axis=1)
+            row = row.repeat(scale, 0).repeat(scale, 1)
+            label = Image.new("RGB", (110, row.shape[0]), (255, 255, 255))
+            ImageDraw.Draw(label).text((4, 4), f"{n}\nstep {t}", fill=(0, 0, 0))
+            rows.append(np.concatenate([np.asarray(label), row], axis=1))
+        video.append(np.concatenate(rows, axis=0))
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     imageio.mimsave(path, video, duration=0.1, loop=0)
 
