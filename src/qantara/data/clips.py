@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 import torch
 
-from .hdf5 import DatasetError, list_columns, validate
+from .hdf5 import DatasetError, validate
 
 NORMALISED = ("action", "proprio", "state")
 
@@ -165,13 +165,3 @@ class ClipDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         b = self.batch([i])
         return {k: v[0] for k, v in b.items()}
-
-
-def read_columns(path: str | os.PathLike, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Read whole non-pixel columns (for evaluation starts and goals)."""
-    with h5py.File(path, "r") as f:
-        cols = list_columns(f)
-        missing = [n for n in names if n not in cols]
-        if missing:
-            raise DatasetError(f"{path}: missing column(s) {missing}")
-        return {n: cols[n][()] for n in names}

@@ -145,10 +145,3 @@ class Decoder(nn.Module):
         x = self.fc(z.reshape(-1, z.shape[-1])).view(-1, self.c0, self.s0, self.s0)
         x = self.net(x)
         return x.reshape(*lead, *x.shape[1:])
-
-    @staticmethod
-    def to_uint8(x: torch.Tensor) -> torch.Tensor:
-        mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(3, 1, 1)
-        std = torch.tensor(IMAGENET_STD, device=x.device).view(3, 1, 1)
-        img = (x * std + mean).clamp(0, 1) * 255
-        return img.round().to(torch.uint8).movedim(-3, -1)

@@ -56,10 +56,6 @@ EDGES: dict[str, Edge] = {
 PAPER_MODES = ("forward", "policy", "inverse", "video", "joint")
 
 
-def num_tokens(num_blocks: int) -> int:
-    return 2 * num_blocks
-
-
 def block_index(n_tokens: int, device=None) -> torch.Tensor:
     return torch.arange(n_tokens, device=device) // 2
 
@@ -70,9 +66,9 @@ def modality(n_tokens: int, device=None) -> torch.Tensor:
 
 
 def interleave(a_tok: torch.Tensor, z_tok: torch.Tensor) -> torch.Tensor:
-    """(B, n, W) action-slot and state-slot tokens -> (B, 2n, W) [a_0', z_0, a_1', z_1, ...]."""
-    B, n, W = z_tok.shape
-    return torch.stack([a_tok, z_tok], dim=2).reshape(B, 2 * n, W)
+    """Per-block action-slot and state-slot values (B, n, ...) -> token order (B, 2n, ...)."""
+    x = torch.stack([a_tok, z_tok], dim=2)
+    return x.reshape(x.shape[0], 2 * x.shape[1], *x.shape[3:])
 
 
 def split(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

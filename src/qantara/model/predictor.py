@@ -16,7 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .layers import RotaryEmbedding, TimeEmbedding, mlp_bn_head, rms_norm
-from .layout import ACTION, STATE, block_causal_mask
+from .layout import ACTION, STATE, block_causal_mask, block_index, interleave, modality, split
 
 
 @dataclass
@@ -41,20 +41,6 @@ class KVCache:
     kv: list[tuple[torch.Tensor, torch.Tensor]]
     blocks: torch.Tensor  # (Nk,)
     mods: torch.Tensor  # (Nk,)
-
-    @property
-    def batch(self) -> int:
-        return self.kv[0][0].shape[0]
-
-    def expand(self, batch: int) -> KVCache:
-        """Broadcast a shared (batch 1) context to `batch` rows without copying."""
-        kv = [(k.expand(batch, -1, -1, -1), v.expand(batch, -1, -1, -1)) for k, v in self.kv]
-        return KVCache(kv, self.blocks, self.mods)
-
-    def repeat_interleave(self, n: int) -> KVCache:
-        """Row r of the cache serves rows r*n .. r*n+n-1 (e.g. candidates of an episode)."""
-        kv = [(k.repeat_interleave(n, 0), v.repeat_interleave(n, 0)) for k, v in self.kv]
-        return KVCache(kv, self.blocks, self.mods)
 
 
 class Attention(nn.Module):
@@ -192,10 +178,8 @@ class Predictor(nn.Module):
         if first_block == 0:
             a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
         z_tok = self.z_in(z_slots)
-        x = torch.stack(
-            [a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE]], dim=2
-        ).reshape(B, 2 * n, -1)
-        tau = torch.stack([tau_a, tau_z], dim=2).reshape(B, 2 * n)
+        x = interleave(a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE])
+        tau = interleave(tau_a, tau_z)
         if tau.numel() >= 64:
             # inference uses a handful of tau values: embed and modulate each once
             uniq, inverse = torch.unique(tau, return_inverse=True)
@@ -206,8 +190,8 @@ class Predictor(nn.Module):
             )
         else:
             temb = self.time_emb(tau).to(x.dtype)
-        q_blocks = torch.arange(2 * n, device=dev) // 2 + first_block
-        q_mods = torch.arange(2 * n, device=dev) % 2
+        q_blocks = block_index(2 * n, dev) + first_block
+        q_mods = modality(2 * n, dev)
         if cache is not None:
             k_blocks, k_mods = torch.cat([cache.blocks, q_blocks]), torch.cat([cache.mods, q_mods])
         else:
@@ -237,7 +221,7 @@ class Predictor(nn.Module):
 
     def _heads(self, x, z_prev):
         x = rms_norm(x)
-        h_a, h_z = x[:, 0::2], x[:, 1::2]
+        h_a, h_z = split(x)
         v_a = self.action_head(h_a)
         delta = self.state_head(h_z)
         if self.cfg.residual_head:
