@@ -19,10 +19,8 @@ def _write_json(path: str | Path, doc: dict) -> None:
 
 
 def cmd_collect(args) -> int:
-    from . import envs
     from .data.collect import collect
 
-    steps = args.max_steps or envs.spec(args.env).episode_steps
     kw = {"render_every": args.render_every} if args.render_every else {}
     stats = collect(
         args.env,
@@ -31,7 +29,7 @@ def cmd_collect(args) -> int:
         seed=args.seed,
         workers=args.workers,
         image_size=args.image_size,
-        max_steps=steps,
+        max_steps=args.max_steps,
         collector_kwargs=kw,
     )
     print(

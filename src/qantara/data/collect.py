@@ -43,7 +43,7 @@ def collect(
     seed: int = 0,
     workers: int = 2,
     image_size: int = 64,
-    max_steps: int = 200,
+    max_steps: int | None = None,
     progress: bool = True,
     collector_kwargs: dict | None = None,
     env_kwargs: dict | None = None,
@@ -55,6 +55,7 @@ def collect(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     spec = envs.spec(env_name)
+    max_steps = max_steps or spec.episode_steps
     env_kwargs = {"image_size": image_size, **(env_kwargs or {})}
     attrs = {
         "env": env_name,
