@@ -68,7 +68,8 @@ class Attention(nn.Module):
         else:
             self.out = nn.Linear(inner, cfg.width)
 
-    def forward(self, x, q_blocks, q_mods, prefix: tuple | None, k_blocks, k_mods):
+    def forward(self, x, q_blocks, prefix: tuple | None, masks: dict):
+        """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`."""
         B, N, _ = x.shape
         q, k, v = self.qkv(x).view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4)
         q = self.rope(self.q_norm(q), q_blocks)
@@ -79,30 +80,31 @@ class Attention(nn.Module):
             if pk.shape[0] != B:
                 pk, pv = pk.expand(B, -1, -1, -1), pv.expand(B, -1, -1, -1)
             k, v = torch.cat([pk, k], 2), torch.cat([pv, v], 2)
-        causal = block_causal_mask(q_blocks, k_blocks)
         p = self.dropout if self.training else 0.0
+
+        def attend(mask):
+            o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
+            return o.transpose(1, 2).reshape(B, N, -1)
+
         if not self.split:
-            o = F.scaled_dot_product_attention(q, k, v, attn_mask=causal, dropout_p=p)
-            return self.out(o.transpose(1, 2).reshape(B, N, -1)), new_kv
-        o_z = (
-            F.scaled_dot_product_attention(
-                q, k, v, attn_mask=causal & (k_mods == STATE), dropout_p=p
-            )
-            .transpose(1, 2)
-            .reshape(B, N, -1)
-        )
-        o_a = (
-            F.scaled_dot_product_attention(
-                q, k, v, attn_mask=causal & (k_mods == ACTION), dropout_p=p
-            )
-            .transpose(1, 2)
-            .reshape(B, N, -1)
-        )
-        is_z = (q_mods == STATE)[None, :, None]
-        out = torch.where(
-            is_z, self.out_zz(o_z) + self.out_za(o_a), self.out_az(o_z) + self.out_aa(o_a)
+            return self.out(attend(masks["causal"])), new_kv
+        o_z, o_a = attend(masks["state_keys"]), attend(masks["action_keys"])
+        # each output projection runs only on the queries of its modality
+        (oz_a, oz_z), (oa_a, oa_z) = split(o_z), split(o_a)
+        out = interleave(
+            self.out_az(oz_a) + self.out_aa(oa_a), self.out_zz(oz_z) + self.out_za(oa_z)
         )
         return out, new_kv
+
+
+def attention_masks(q_blocks: torch.Tensor, k_blocks: torch.Tensor, k_mods: torch.Tensor) -> dict:
+    """Block-causal mask, and its restrictions to state keys and to action keys."""
+    causal = block_causal_mask(q_blocks, k_blocks)
+    return {
+        "causal": causal,
+        "state_keys": causal & (k_mods == STATE),
+        "action_keys": causal & (k_mods == ACTION),
+    }
 
 
 class Block(nn.Module):
@@ -119,14 +121,14 @@ class Block(nn.Module):
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x, temb, q_blocks, q_mods, prefix, k_blocks, k_mods):
+    def forward(self, x, temb, q_blocks, prefix, masks):
         if isinstance(temb, tuple):  # (table of distinct embeddings, index): few distinct taus
             table, inverse = temb
             mod = self.ada(table)[inverse]
         else:
             mod = self.ada(temb)
         sh1, sc1, g1, sh2, sc2, g2 = mod.chunk(6, dim=-1)
-        a, kv = self.attn(rms_norm(x) * (1 + sc1) + sh1, q_blocks, q_mods, prefix, k_blocks, k_mods)
+        a, kv = self.attn(rms_norm(x) * (1 + sc1) + sh1, q_blocks, prefix, masks)
         x = x + g1 * a
         x = x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
         return x, kv
@@ -196,10 +198,11 @@ class Predictor(nn.Module):
             k_blocks, k_mods = torch.cat([cache.blocks, q_blocks]), torch.cat([cache.mods, q_mods])
         else:
             k_blocks, k_mods = q_blocks, q_mods
+        masks = attention_masks(q_blocks, k_blocks, k_mods)  # shared by every layer
         new = []
         for i, blk in enumerate(self.blocks):
             prefix = cache.kv[i] if cache is not None else None
-            x, kv = blk(x, temb, q_blocks, q_mods, prefix, k_blocks, k_mods)
+            x, kv = blk(x, temb, q_blocks, prefix, masks)
             new.append(kv)
         if not heads:
             v_a = z_hat = None
