@@ -53,3 +53,16 @@ def test_train_cli_rejects_a_bad_override(tworoom_file, tmp_path, capsys):
         ["train", "--data", str(tworoom_file), "--out", str(tmp_path / "r"), "objective.nope=1"]
     )
     assert rc == 2 and "unknown key" in capsys.readouterr().err
+
+
+def test_demo_runs_end_to_end_at_toy_size(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc = cli(
+        ["demo", "--out", str(out), "--episodes", "12", "--steps", "3", "--eval-episodes", "2"]
+    )
+    assert rc == 0
+    doc = json.loads((out / "eval.json").read_text())
+    assert set(doc["paradigms"]) == {"cem", "bc", "video_inverse"}
+    for name in ("losses.png", "success.png", "episodes.gif", "eval.md"):
+        assert (out / name).stat().st_size > 0
+    assert "| cem |" in capsys.readouterr().out

@@ -49,7 +49,7 @@ def cmd_eval(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from .demo import demo
+    from ..demo import demo
 
     demo(args.out, episodes=args.episodes, steps=args.steps, eval_episodes=args.eval_episodes)
     return 0
