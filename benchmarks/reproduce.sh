@@ -32,3 +32,11 @@ $Q eval --checkpoint runs/tworoom-cpu-s11 --data data/tworoom-200.h5 --paradigm 
 $P benchmarks/collect.py pusht --episodes 100
 $P benchmarks/collect.py reacher --episodes 40
 $P benchmarks/cube_render.py --episodes 2
+
+# make demo, timed end to end (copied into results/)
+$Q demo --out runs/demo
+cp runs/demo/eval.json results/demo-eval.json; cp runs/demo/eval.md results/demo-eval.md
+cp runs/demo/success.png results/demo-success.png
+
+# the test suite's time (results/test-suite.json was written from this run's output)
+/usr/bin/time -v bash .ci/run
