@@ -25,6 +25,8 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .checks import checked_action  # noqa: E402
+
 SUCCESS_RADIUS = 0.04
 CUBE_QPOS = slice(14, 17)
 KEEP_FACES = 0.23  # 185k -> ~42k triangles over the arm
@@ -179,12 +181,8 @@ class CubeEnv(gym.Env):
         return self._obs(), {"success": self.is_success(), "state": self.get_state()}
 
     def step(self, action):
-        a = np.asarray(action, np.float64).reshape(-1)
-        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
-            raise ValueError(
-                f"Cube action must be {self.action_space.shape[0]} finite numbers, got {action!r}"
-            )
-        _, _, _, _, info = self._og.step(np.clip(a, -1, 1))
+        a = checked_action(action, self.action_space.shape[0], "Cube")
+        _, _, _, _, info = self._og.step(a)
         self._info = info
         success = self.is_success()
         return (

@@ -20,6 +20,8 @@ import numpy as np
 import pymunk
 from PIL import Image, ImageDraw
 
+from .checks import checked_action
+
 BOARD = 512.0
 AGENT_RADIUS = 15.0
 SCALE, LENGTH = 30.0, 4.0  # T: a 120 x 30 bar over a 30 x 90 stem
@@ -188,9 +190,7 @@ class PushTEnv(gym.Env):
         return self._obs(), self._info()
 
     def step(self, action):
-        a = np.asarray(action, np.float64).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"Push-T action must be 2 finite numbers, got {action!r}")
+        a = checked_action(action, 2, "Push-T")
         # start from a fresh space holding exactly get_state(): a step is then a pure
         # function of (state, action), so recorded actions replay exactly from a
         # recorded state (pymunk's contact cache would otherwise be hidden state)

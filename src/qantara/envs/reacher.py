@@ -21,6 +21,8 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .checks import checked_action  # noqa: E402
+
 LINK = 0.12  # both links (body offsets in reacher.xml)
 TOLERANCE = 0.05  # rad, per joint
 
@@ -107,10 +109,7 @@ class ReacherEnv(gym.Env):
         return self._obs(), {"success": self.is_success(), "state": self.get_state()}
 
     def step(self, action):
-        a = np.asarray(action, np.float64).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"Reacher action must be 2 finite numbers, got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
+        a = checked_action(action, 2, "Reacher")
         p = self.physics
         for _ in range(self.action_repeat):
             p.set_control(a)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from .checks import checked_action
+
 WORLD = 64.0  # world side, in the units of the 64 px canvas
 
 
@@ -147,9 +149,7 @@ class TwoRoomEnv(gym.Env):
         return self._obs(), self._info()
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (2,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"Two-Room action must be 2 finite numbers, got {action!r}")
+        action = checked_action(action, 2, "Two-Room")
         self.pos = move(self.layout, self.pos, action)
         self.steps += 1
         success = self.is_success()
