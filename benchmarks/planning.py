@@ -1,10 +1,12 @@
 """Planning cost: ms per CEM iteration and per BC / video-inverse call, cached vs full recompute.
 
-Both paths run in the same process on the same random weights and inputs; the
-ratio is the speed-up of the cached-context rollout. One episode, 300 candidates,
-horizon 5, the preset's K.
+All variants run in the same process on the same random weights and inputs:
+full recompute in fp32 (the reference), the cached-context rollout in fp32 (the
+cache alone), and both with the predictor in bf16 (what `plan.precision=auto`
+picks on CUDA and on CPUs with AMX). Horizon 5, 300 candidates, the preset's K;
+`--episodes` sets how many episodes are planned in lockstep.
 
-    python benchmarks/planning.py [--presets cpu paper] [--out results/planning.json]
+    python benchmarks/planning.py [--presets cpu paper] [--episodes 1 10] [--out ...]
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _timing import median_seconds  # noqa: E402
 
 from qantara.config import preset  # noqa: E402
-from qantara.infer.policy import PARADIGMS  # noqa: E402
+from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 
 
@@ -33,6 +35,9 @@ def random_model(name: str) -> WorldModel:
             if p.abs().sum() == 0:
                 p.normal_(0, 0.02)
     return model
+
+
+VARIANTS = (("full", "fp32"), ("cached", "fp32"), ("full", "bf16"), ("cached", "bf16"))
 
 
 def bench_preset(name: str, repeats: int, episodes: int) -> dict:
@@ -54,21 +59,24 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
         "state_steps": plan.state_steps,
         "action_steps": plan.action_steps,
     }
+    predictors = {p: predictor_in(model, inference_dtype(p)) for p in ("fp32", "bf16")}
     for paradigm, (z, a) in (("cem", (z1, a1)), ("bc", (z2, a2)), ("video_inverse", (z2, a2))):
         row = {}
-        for cached in (True, False):
-            p = PARADIGMS[paradigm](model, plan, cached)
+        for path, precision in VARIANTS:
+            p = PARADIGMS[paradigm](model, plan, path == "cached", predictors[precision])
             g = torch.Generator().manual_seed(0)
 
             def call(p=p, g=g, z=z, a=a):
                 with torch.inference_mode():
                     p.tokens(z, a, goal, g)
 
-            reps = (
-                repeats if (paradigm != "cem" or cached or name == "cpu") else max(2, repeats // 2)
-            )
-            row["cached_ms" if cached else "full_ms"] = 1000 * median_seconds(call, reps)
-        row["speedup"] = row["full_ms"] / row["cached_ms"]
+            slow = paradigm == "cem" and path == "full" and name != "cpu"
+            reps = max(2, repeats // 2) if slow else repeats
+            row[f"{path}_{precision}_ms"] = 1000 * median_seconds(call, reps)
+        ref = row["full_fp32_ms"]
+        row["speedup_cache_fp32"] = ref / row["cached_fp32_ms"]
+        row["speedup_cache_bf16"] = row["full_bf16_ms"] / row["cached_bf16_ms"]
+        row["speedup_bf16_cached_over_fp32_full"] = ref / row["cached_bf16_ms"]
         key = "cem_iteration" if paradigm == "cem" else f"{paradigm}_call"
         out[key] = row
     return out
@@ -78,14 +86,17 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--episodes", type=int, default=1)
+    ap.add_argument("--episodes", type=int, nargs="+", default=[1])
     ap.add_argument("--out", default="results/planning.json")
     args = ap.parse_args()
     doc = {
         "command": "python benchmarks/planning.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
         "device": "cpu",
-        "results": [bench_preset(n, args.repeats, args.episodes) for n in args.presets],
+        "amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
+        "results": [
+            bench_preset(n, args.repeats, e) for n in args.presets for e in args.episodes
+        ],
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2))

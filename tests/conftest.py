@@ -29,6 +29,7 @@ def tiny_config():
     cfg.objective.sigreg_projections = 32
     cfg.train.batch_size, cfg.train.log_every, cfg.train.ckpt_every = 8, 1, 5
     cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 16, 4, 2
+    cfg.plan.precision = "fp32"  # exactness tests; 'auto' would pick bf16 on AMX CPUs
     return cfg.with_action_dim(2).validate()
 
 

@@ -6,7 +6,7 @@ from qantara.data.clips import Normaliser
 from qantara.eval import protocol
 from qantara.eval.protocol import run_episodes, sample_starts
 from qantara.infer.cem import cem
-from qantara.infer.policy import Policy
+from qantara.infer.policy import PARADIGMS, Policy, inference_dtype, predictor_in
 from qantara.infer.rollout import (
     Context,
     bc_actions,
@@ -194,7 +194,7 @@ def test_latency_is_measured_per_env_step(monkeypatch):
         def reset(self, n, seed=0):
             self.n, self.left = n, 0
 
-        def act(self, px, goal):
+        def act(self, px, goal, active=None):
             if self.left == 0:
                 clock.t += 0.040
                 self.left = 5
@@ -212,3 +212,71 @@ def test_latency_is_measured_per_env_step(monkeypatch):
     assert r["ms_per_lockstep"] == pytest.approx(8.0)
     assert r["ms_per_step"] == pytest.approx(8.0 / n)
     assert not r["success"].any() and not r["started_solved"].any()
+
+
+@pytest.mark.parametrize("paradigm", ["cem", "bc", "video_inverse"])
+def test_tokens_do_not_depend_on_other_episodes_or_on_the_row_cap(paradigm):
+    """Solved episodes drop out of planning; that must not change anyone else's plan."""
+    model, cfg = _random_model(3)
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 16, 4, 2
+    p = PARADIGMS[paradigm](model, cfg.plan, cached=True)
+    E, D, A = 4, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    g0 = torch.Generator().manual_seed(5)
+    z = torch.randn(E, 2, D, generator=g0)
+    a = torch.randn(E, 1, A, generator=g0)
+    goal = torch.randn(E, D, generator=g0)
+    if paradigm == "cem":
+        z, a = z[:, :1], a[:, :0]
+    active = torch.tensor([True, False, True, True])
+    with torch.no_grad():
+        everyone = p.tokens(z, a, goal, torch.Generator().manual_seed(9))
+        some = p.tokens(z, a, goal, torch.Generator().manual_seed(9), active=active)
+        cfg.plan.max_rows = cfg.plan.candidates  # one episode per predictor call
+        capped = p.tokens(z, a, goal, torch.Generator().manual_seed(9), active=active)
+    torch.testing.assert_close(some[active], everyone[active], atol=1e-5, rtol=0)
+    torch.testing.assert_close(capped, some, atol=1e-5, rtol=0)
+    assert (some[~active] == 0).all()
+
+
+def test_solved_episodes_are_no_longer_planned_or_stepped():
+    model, cfg = _random_model(4)
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 8, 2, 1
+    seen = []
+
+    class Recording(Policy):
+        def act(self, px, goal=None, active=None):
+            seen.append(active.copy())
+            return super().act(px, goal, active=active)
+
+    n = 3
+    data = {  # episode 0 starts on its goal; the others far from it
+        "start_state": np.array([[50.0, 50.0], [20.0, 20.0], [20.0, 20.0]]),
+        "goal_state": np.full((n, 2), 50.0),
+        "goal_pixels": np.zeros((n, 64, 64, 3), np.uint8),
+        "image_size": 64,
+    }
+    pol = Recording(model, cfg, _norm(2), "cem")
+    r = run_episodes("tworoom", pol, data, seed=0, budget=6, progress=False)
+    assert r["started_solved"].tolist() == [True, False, False]
+    assert all(s.tolist()[0] is False for s in seen) and len(seen) == 6
+    assert r["env_steps"] == sum(int(s.sum()) for s in seen)
+
+
+def test_bf16_inference_copies_the_predictor_and_stays_close():
+    model, cfg = _random_model(5)
+    assert inference_dtype("fp32") == torch.float32 and inference_dtype("bf16") == torch.bfloat16
+    assert inference_dtype("auto", "cuda") == torch.bfloat16
+    with pytest.raises(ValueError, match="precision"):
+        inference_dtype("fp8")
+    pred16 = predictor_in(model, torch.bfloat16)
+    assert next(model.predictor.parameters()).dtype == torch.float32  # the model is untouched
+    R, D, A = 8, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    g = torch.Generator().manual_seed(0)
+    z, acts = torch.randn(R, 1, D, generator=g), torch.randn(R, 3, A, generator=g)
+    xi = torch.randn(3, 1, R, D, generator=g)
+    with torch.no_grad():
+        ref = rollout(model.predictor, z, z.new_zeros(R, 0, A), acts, 2, 1.0, 3, xi=xi)
+        low = rollout(pred16, z, z.new_zeros(R, 0, A), acts, 2, 1.0, 3, xi=xi)
+    assert low.dtype == torch.bfloat16
+    err = (low.float() - ref).norm() / ref.norm()
+    assert err < 0.03, err

@@ -58,6 +58,7 @@ class PlanConfig:
     action_steps: int = 2  # K Euler steps of BC / video-inverse
     history: int = 3  # clean latents kept in the rollout window
     max_rows: int = 32768  # cap on predictor rows per call (memory)
+    precision: str = "auto"  # predictor at inference: auto (bf16 on CUDA / AMX CPUs) | fp32 | bf16
 
 
 @dataclass
@@ -98,6 +99,10 @@ class Config:
         ]:
             if v < 1:
                 raise ValueError(f"{name} must be >= 1, got {v}")
+        if self.plan.precision not in ("auto", "fp32", "bf16"):
+            raise ValueError(
+                f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.plan.precision!r}"
+            )
         if self.plan.elites > self.plan.candidates:
             raise ValueError("plan.elites must not exceed plan.candidates")
         if not 0 <= self.predictor.dropout < 1 or self.objective.gamma < 0:

@@ -15,7 +15,11 @@ def parse_plan(items: list[str]) -> dict:
         key, sep, raw = item.partition("=")
         if not sep or key not in types:
             raise ValueError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
-        out[key] = (float if types[key] in (float, "float") else int)(raw)
+        kind = {"float": float, "int": int, "str": str}.get(str(types[key])) or types[key]
+        try:
+            out[key] = kind(raw)
+        except ValueError:
+            raise ValueError(f"--plan {item!r}: {raw!r} is not a {kind.__name__}") from None
     return out
 
 
@@ -23,12 +27,9 @@ def cmd_eval(args) -> int:
     from .evaluate import evaluate, markdown_table, save_result
 
     names = ["cem", "bc", "video_inverse"] if args.paradigm == "all" else [args.paradigm]
-    plan = {}
-    for item in args.plan:
-        k, v = item.split("=", 1)
-        plan[k] = type(
-            getattr(__import__("qantara.config", fromlist=["PlanConfig"]).PlanConfig(), k)
-        )(v)
+    plan = parse_plan(args.plan)
+    if args.precision:
+        plan["precision"] = args.precision
     seeds = tuple(range(args.seed, args.seed + args.eval_seeds))
     res = evaluate(
         args.checkpoint,
@@ -67,6 +68,11 @@ def add_commands(sub) -> None:
     e.add_argument("--gif", help="GIF of a few episodes, observation beside goal")
     e.add_argument("--full-recompute", action="store_true", help="reference rollout, no cache")
     e.add_argument("--plan", nargs="*", default=[], help="plan.key=value, e.g. candidates=100")
+    e.add_argument(
+        "--precision",
+        choices=["auto", "fp32", "bf16"],
+        help="predictor precision at inference (default: the checkpoint's plan.precision)",
+    )
     e.set_defaults(fn=cmd_eval)
 
     d = sub.add_parser("demo", help="collect Two-Room, train the cpu preset, evaluate all three")

@@ -59,6 +59,8 @@ def evaluate(
                 device=device,
                 cached=cached,
             )
+            out["precision"] = str(policy.dtype).replace("torch.", "")
+            out["cached"] = cached
             r = run_episodes(
                 env,
                 policy,
@@ -101,12 +103,13 @@ def write_gif(
     from PIL import Image, ImageDraw
 
     names = list(frames_by_paradigm)
-    T = min(len(ep) for eps in frames_by_paradigm.values() for ep in eps)
+    # an episode that is over (solved) holds its last frame
+    T = max(len(ep) for eps in frames_by_paradigm.values() for ep in eps)
     video = []
     for t in range(T):
         rows = []
         for n in names:
-            row = np.concatenate([ep[t] for ep in frames_by_paradigm[n]], axis=1)
+            row = np.concatenate([ep[min(t, len(ep) - 1)] for ep in frames_by_paradigm[n]], 1)
             row = row.repeat(scale, 0).repeat(scale, 1)
             label = Image.new("RGB", (110, row.shape[0]), (255, 255, 255))
             ImageDraw.Draw(label).text((4, 4), f"{n}\nstep {t}", fill=(0, 0, 0))

@@ -101,28 +101,33 @@ def run_episodes(
     policy.reset(n, seed=seed)
     goal = data["goal_pixels"]
     frames = [[] for _ in range(min(record, n))]
-    policy_seconds = 0.0
+    policy_seconds, active_steps, locksteps = 0.0, 0, 0
     for t in tqdm(range(budget), desc=desc, disable=not progress, leave=False):
+        if success.all():
+            break
         px = np.stack(obs)
         for i in range(len(frames)):
             frames[i].append(np.concatenate([px[i], goal[i]], axis=1))
+        # a solved episode's outcome is settled: it gets no new plan and is not stepped
+        active = ~success
         t0 = time.perf_counter()
-        actions = policy.act(px, goal)
+        actions = policy.act(px, goal, active=active)
         policy_seconds += time.perf_counter() - t0
-        obs = []
-        for i, env in enumerate(env_list):
-            o, _, _, _, info = env.step(actions[i])
-            obs.append(o["pixels"])
-            if info["success"] and not success[i]:
+        active_steps += int(active.sum())
+        locksteps += 1
+        for i in np.flatnonzero(active):
+            o, _, _, _, info = env_list[i].step(actions[i])
+            obs[i] = o["pixels"]
+            if info["success"]:
                 success[i], first_success[i] = True, t + 1
     return {
         "success": success,
         "started_solved": started,
         "first_success": first_success,
-        # one episode's env step, amortised over the lockstep batch
-        "ms_per_step": 1000.0 * policy_seconds / (budget * n),
-        "ms_per_lockstep": 1000.0 * policy_seconds / budget,
+        # one episode's env step, amortised over the lockstep batch (unsolved episodes)
+        "ms_per_step": 1000.0 * policy_seconds / max(active_steps, 1),
+        "ms_per_lockstep": 1000.0 * policy_seconds / max(locksteps, 1),
         "policy_seconds": policy_seconds,
-        "env_steps": budget,
+        "env_steps": active_steps,
         "frames": frames,
     }

@@ -19,11 +19,13 @@ def cem(
     generator: torch.Generator,
     device=None,
     init_mean: torch.Tensor | None = None,
+    sample: Callable | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Minimise cost over (horizon, dim) sequences; returns (mean (E, H, A), best cost (E,)).
 
     cost: (E, N, H, A) -> (E, N). Candidate 0 of every iteration is the current
     mean; mean and std are refit on the elites; the plan is the final mean.
+    sample(shape, generator), optional: draws the standard-normal candidate noise.
     """
     mean = (
         torch.zeros(episodes, horizon, dim, device=device)
@@ -33,7 +35,9 @@ def cem(
     std = torch.full_like(mean, init_std)
     best = None
     for _ in range(iterations):
-        noise = torch.randn(episodes, candidates, horizon, dim, generator=generator).to(mean)
+        shape = (episodes, candidates, horizon, dim)
+        draw = sample or (lambda shape, gen: torch.randn(shape, generator=gen))
+        noise = draw(shape, generator).to(mean)
         cand = mean[:, None] + std[:, None] * noise
         cand[:, 0] = mean
         c = cost(cand)

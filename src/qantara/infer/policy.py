@@ -10,6 +10,8 @@ the caller gives. The model never sees an environment; this is where the two mee
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
@@ -22,21 +24,40 @@ from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_ac
 
 
 class Paradigm:
-    """Produces normalised action tokens (E, n, A) from a context window."""
+    """Produces normalised action tokens (E, n, A) from a context window.
+
+    `active` (E,) bool, optional: only those episodes are computed (the others get
+    zeros). Every random draw is made for all E episodes and then indexed, so an
+    episode's tokens do not depend on which others are active or on `plan.max_rows`.
+    """
 
     name = ""
     needs_goal = False
     context_frames = 1
 
-    def __init__(self, model: WorldModel, plan: PlanConfig, cached: bool):
+    def __init__(self, model: WorldModel, plan: PlanConfig, cached: bool, predictor=None):
         self.model, self.plan, self.cached = model, plan, cached
+        self.predictor = model.predictor if predictor is None else predictor  # maybe a bf16 copy
 
-    def tokens(self, z: torch.Tensor, a: torch.Tensor, z_goal, g: torch.Generator):
+    def tokens(self, z, a, z_goal, g: torch.Generator, active=None) -> torch.Tensor:
+        E = z.shape[0]
+        rows = torch.arange(E) if active is None else torch.as_tensor(active).nonzero()[:, 0]
+        out = self._tokens(z, a, z_goal, g, rows.to(z.device))
+        if len(rows) == E:
+            return out
+        full = out.new_zeros((E,) + out.shape[1:])
+        full[rows.to(z.device)] = out
+        return full
+
+    def _tokens(self, z, a, z_goal, g, rows) -> torch.Tensor:
         raise NotImplementedError
 
     def context(self, z: torch.Tensor, a: torch.Tensor) -> Context:
-        pred = self.model.predictor
-        return Context(z, a, build_cache(pred, z, a) if self.cached else None)
+        return Context(z, a, build_cache(self.predictor, z, a) if self.cached else None)
+
+    def noise(self, g, E: int, rows, *shape) -> torch.Tensor:
+        """N(0, I) of shape (E, *shape) drawn for every episode, the given rows kept."""
+        return torch.randn(E, *shape, generator=g)[rows.cpu()].to(rows.device)
 
 
 class CEMPlanning(Paradigm):
@@ -44,39 +65,46 @@ class CEMPlanning(Paradigm):
     needs_goal = True
     context_frames = 1
 
-    def tokens(self, z, a, z_goal, g):
-        p, pred = self.plan, self.model.predictor
-        E, A = z.shape[0], pred.cfg.action_dim
+    def _tokens(self, z, a, z_goal, g, rows):
+        p, pred = self.plan, self.predictor
+        E_all, N, H, A, D = z.shape[0], p.candidates, p.horizon, pred.cfg.action_dim, z.shape[-1]
+        K = p.state_steps
+        z, a, z_goal = z[rows], a[rows], z_goal[rows]
+        E = len(rows)
         cache = build_cache(pred, z, a) if self.cached else None
-        N = p.candidates
         per_call = max(1, p.max_rows // N)  # episodes per predictor call
+        draws = iter(())
+
+        def sample(_shape, generator):  # CEM's candidate noise, for all episodes
+            nonlocal draws
+            # the rollout noise xi of this iteration, for all episodes x candidates
+            draws = self.noise(g, E_all, rows, N, H, max(K - 1, 0), D).to(z)
+            return self.noise(generator, E_all, rows, N, H, A)
 
         def cost(cand):  # (E, N, H, A) -> (E, N)
+            xi_all = draws
             out = []
             for e0 in range(0, E, per_call):
                 e1 = min(E, e0 + per_call)
-                rows = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
-                c = cand[e0:e1].reshape(-1, p.horizon, A)
-                zc = cache and index_cache(cache, rows)
+                idx = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
+                xi = xi_all[e0:e1].reshape(-1, H, max(K - 1, 0), D).permute(1, 2, 0, 3)
                 z_h = rollout(
                     pred,
-                    z[rows],
-                    a[rows],
-                    c,
-                    p.state_steps,
+                    z[idx],
+                    a[idx],
+                    cand[e0:e1].reshape(-1, H, A),
+                    K,
                     self.model.cfg.objective.gamma,
                     p.history,
                     cached=self.cached,
-                    cache=zc,
-                    xi=torch.randn(
-                        p.horizon, max(p.state_steps - 1, 0), len(rows), z.shape[-1], generator=g
-                    ).to(z),
+                    cache=cache and index_cache(cache, idx),
+                    xi=xi,
                 )
-                out.append((z_h - z_goal[rows]).pow(2).sum(-1).view(e1 - e0, N))
+                out.append((z_h - z_goal[idx]).pow(2).sum(-1).view(e1 - e0, N))
             return torch.cat(out)
 
         mean, _ = cem(
-            cost, E, p.horizon, A, N, p.elites, p.iterations, p.init_std, g, device=z.device
+            cost, E, H, A, N, p.elites, p.iterations, p.init_std, g, device=z.device, sample=sample
         )
         return mean
 
@@ -85,24 +113,50 @@ class BehaviourCloning(Paradigm):
     name = "bc"
     context_frames = 2
 
-    def tokens(self, z, a, z_goal, g):
-        pred = self.model.predictor
-        noise = torch.randn(z.shape[0], pred.cfg.action_dim, generator=g).to(z)
-        return bc_actions(pred, self.context(z, a), self.plan.action_steps, noise)[:, None]
+    def _tokens(self, z, a, z_goal, g, rows):
+        noise = self.noise(g, z.shape[0], rows, self.predictor.cfg.action_dim).to(z)
+        ctx = self.context(z[rows], a[rows])
+        return bc_actions(self.predictor, ctx, self.plan.action_steps, noise)[:, None]
 
 
 class VideoInverse(Paradigm):
     name = "video_inverse"
     context_frames = 2
 
-    def tokens(self, z, a, z_goal, g):
-        shape = (z.shape[0], self.model.predictor.cfg.action_dim)
-        noise = torch.randn(shape, generator=g).to(z)
-        video_noise = torch.randn(shape, generator=g).to(z)
+    def _tokens(self, z, a, z_goal, g, rows):
+        A = self.predictor.cfg.action_dim
+        noise = self.noise(g, z.shape[0], rows, A).to(z)
+        video_noise = self.noise(g, z.shape[0], rows, A).to(z)
         acts, _ = video_inverse_actions(
-            self.model.predictor, self.context(z, a), self.plan.action_steps, noise, video_noise
+            self.predictor,
+            self.context(z[rows], a[rows]),
+            self.plan.action_steps,
+            noise,
+            video_noise,
         )
         return acts[:, None]
+
+
+def inference_dtype(precision: str, device="cpu") -> torch.dtype:
+    """The predictor's inference precision. 'auto' = bf16 where matmuls run natively
+    in bf16 (CUDA, and CPUs with AMX tiles), fp32 elsewhere (bf16 emulation is slower)."""
+    if precision == "fp32":
+        return torch.float32
+    if precision == "bf16":
+        return torch.bfloat16
+    if precision != "auto":
+        raise ValueError(f"precision must be 'auto', 'fp32' or 'bf16', got {precision!r}")
+    if str(device).startswith("cuda"):
+        return torch.bfloat16
+    amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
+    return torch.bfloat16 if str(device) == "cpu" and amx else torch.float32
+
+
+def predictor_in(model: WorldModel, dtype: torch.dtype):
+    """The model's predictor, or a copy of it in `dtype` (the model itself is left alone)."""
+    if dtype == torch.float32:
+        return model.predictor
+    return copy.deepcopy(model.predictor).to(dtype)
 
 
 PARADIGMS: dict[str, type[Paradigm]] = {
@@ -129,7 +183,11 @@ class Policy:
             raise ValueError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
         self.model = model.to(device).eval()
         self.cfg, self.norm, self.device = cfg, normaliser, device
-        self.paradigm = PARADIGMS[paradigm](self.model, plan or cfg.plan, cached)
+        plan = plan or cfg.plan
+        self.dtype = inference_dtype(plan.precision, device)
+        self.paradigm = PARADIGMS[paradigm](
+            self.model, plan, cached, predictor_in(self.model, self.dtype)
+        )
         self.low = None if action_low is None else np.asarray(action_low, np.float32)
         self.high = None if action_high is None else np.asarray(action_high, np.float32)
         self.reset(0)
@@ -162,18 +220,23 @@ class Policy:
         self.a_hist = torch.cat([self.a_hist, self.last_tokens[:, -1:]], 1)[:, -(keep - 1) :]
 
     @torch.inference_mode()
-    def act(self, pixels: np.ndarray, goal_pixels: np.ndarray | None = None) -> np.ndarray:
-        """pixels (E, H, W, 3) uint8 -> raw actions (E, raw_A) float32."""
+    def act(
+        self, pixels: np.ndarray, goal_pixels: np.ndarray | None = None, active=None
+    ) -> np.ndarray:
+        """pixels (E, H, W, 3) uint8 -> raw actions (E, raw_A) float32.
+
+        active (E,) bool, optional: episodes that still need actions (e.g. not yet
+        solved); a new plan is computed only for them, the others get zero tokens.
+        """
         if not self.queue:
             if self.needs_goal and goal_pixels is None:
                 raise ValueError(f"paradigm {self.paradigm.name!r} needs goal_pixels")
-            # bf16 on CUDA (the paper's inference precision); full precision on CPU
-            on_cuda = str(self.device).startswith("cuda")
-            with torch.autocast("cuda", dtype=torch.bfloat16, enabled=on_cuda):
-                z = self.encode(pixels)
-                self._update_context(z)
-                z_goal = self.encode(goal_pixels) if self.needs_goal else None
-                tokens = self.paradigm.tokens(self.z_hist, self.a_hist, z_goal, self.g)
+            # the encoder runs in fp32, the predictor in `self.dtype` (plan.precision)
+            z = self.encode(pixels)
+            self._update_context(z)
+            z_goal = self.encode(goal_pixels) if self.needs_goal else None
+            tokens = self.paradigm.tokens(self.z_hist, self.a_hist, z_goal, self.g, active)
+            tokens = tokens.float()
             self.last_tokens = tokens
             self.queue = list(self.to_raw(tokens).transpose(1, 0, 2))
         return self.queue.pop(0)

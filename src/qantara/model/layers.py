@@ -22,15 +22,10 @@ class RotaryEmbedding(nn.Module):
         inv = base ** (-torch.arange(0, head_dim, 2, dtype=torch.float32) / head_dim)
         self.register_buffer("inv_freq", inv, persistent=False)
 
-    def forward(self, x: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-        """x: (B, H, N, Dh); pos: (N,) or (B, N) block indices."""
-        ang = pos.to(torch.float32)[..., None] * self.inv_freq  # (.., N, Dh/2)
-        if ang.dim() == 3:
-            ang = ang[:, None]  # (B, 1, N, Dh/2)
-        cos, sin = ang.cos().to(x.dtype), ang.sin().to(x.dtype)
-        x1, x2 = x[..., 0::2], x[..., 1::2]
-        out = torch.stack([x1 * cos - x2 * sin, x1 * sin + x2 * cos], dim=-1)
-        return out.flatten(-2)
+    def forward(self, pos: torch.Tensor) -> torch.Tensor:
+        """pos (N,) block indices -> unit complex rotations (N, Dh/2), once per forward."""
+        ang = pos.to(torch.float32)[:, None] * self.inv_freq
+        return torch.polar(torch.ones_like(ang), ang)
 
 
 class TimeEmbedding(nn.Module):
@@ -45,7 +40,8 @@ class TimeEmbedding(nn.Module):
 
     def forward(self, tau: torch.Tensor) -> torch.Tensor:
         ang = (tau.float() * 1000.0)[..., None] * self.freqs
-        return self.mlp(torch.cat([ang.cos(), ang.sin()], dim=-1))
+        feats = torch.cat([ang.cos(), ang.sin()], dim=-1)
+        return self.mlp(feats.to(self.mlp[0].weight.dtype))  # bf16 weights: bf16 features
 
 
 def mlp_bn_head(width: int, hidden: int, out: int, zero_last: bool) -> nn.Sequential:

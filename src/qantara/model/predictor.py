@@ -51,11 +51,10 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(cfg.width, 3 * inner, bias=False)
         self.q_norm = nn.RMSNorm(cfg.head_dim, eps=1e-6)
         self.k_norm = nn.RMSNorm(cfg.head_dim, eps=1e-6)
-        self.rope = RotaryEmbedding(cfg.head_dim)
         self.split = cfg.split_attention
         self.dropout = cfg.dropout
         if self.split:
-            # to_out[query modality][key modality]
+            # out_<query modality><key modality>
             self.out_zz = nn.Linear(inner, cfg.width)
             self.out_za = nn.Linear(inner, cfg.width)  # action keys into state queries
             self.out_az = nn.Linear(inner, cfg.width)
@@ -68,43 +67,74 @@ class Attention(nn.Module):
         else:
             self.out = nn.Linear(inner, cfg.width)
 
-    def forward(self, x, q_blocks, prefix: tuple | None, masks: dict):
+    def keys_values(self, x, rope):
+        """Queries, keys, values (B, h, N, dh) with QK-norm and RoPE (q and k in one pass).
+
+        Attention itself runs in fp32 whatever the weights' precision: its matrices are
+        tiny, and tiny bf16 matmuls and conversions cost more than they save on a CPU.
+        """
+        B, N, _ = x.shape
+        qkv = self.qkv(x).float().view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4)
+        w = torch.stack([self.q_norm.weight, self.k_norm.weight]).float()[:, None, None, None]
+        qk = apply_rope(F.rms_norm(qkv[:2], (self.dh,), eps=1e-6) * w, rope)
+        return qk[0], qk[1], qkv[2]
+
+    def forward(self, x, rope, prefix: tuple | None, masks: dict):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`."""
         B, N, _ = x.shape
-        q, k, v = self.qkv(x).view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4)
-        q = self.rope(self.q_norm(q), q_blocks)
-        k = self.rope(self.k_norm(k), q_blocks)
-        new_kv = (k, v)
+        q, k, v = self.keys_values(x, rope)
+        # a few keys per query: explicit scores beat the fused kernel's per-row overhead,
+        # and the split passes share one score matrix
+        s = q @ k.transpose(-1, -2)
         if prefix is not None:
-            pk, pv = prefix
-            if pk.shape[0] != B:
-                pk, pv = pk.expand(B, -1, -1, -1), pv.expand(B, -1, -1, -1)
-            k, v = torch.cat([pk, k], 2), torch.cat([pv, v], 2)
-        p = self.dropout if self.training else 0.0
-
-        def attend(mask):
-            o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)
-            return o.transpose(1, 2).reshape(B, N, -1)
-
+            s = torch.cat([q @ prefix[0].transpose(-1, -2), s], -1)
+        bias = masks["split"] if self.split else masks["causal"]  # (S, N, Nk): 0 or -inf
+        s = torch.add(bias, s[:, :, None], alpha=self.dh**-0.5)
+        # softmax by hand: the library kernel is several times slower on rows this short
+        e = (s - s.amax(-1, keepdim=True)).exp()
+        p = e / e.sum(-1, keepdim=True)
+        p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
+        o = p[..., -N:] @ v
+        if prefix is not None:
+            o = o + p[..., :-N] @ prefix[1]
+        S = bias.shape[0]
+        # (B, N, S*inner): per query, [state-key output, action-key output]
+        o = o.view(B, self.h, S, N, self.dh).permute(0, 3, 2, 1, 4).reshape(B, N, -1)
+        o = o.to(x.dtype)
         if not self.split:
-            return self.out(attend(masks["causal"])), new_kv
-        o_z, o_a = attend(masks["state_keys"]), attend(masks["action_keys"])
-        # each output projection runs only on the queries of its modality
-        (oz_a, oz_z), (oa_a, oa_z) = split(o_z), split(o_a)
-        out = interleave(
-            self.out_az(oz_a) + self.out_aa(oa_a), self.out_zz(oz_z) + self.out_za(oa_z)
+            return self.out(o), (k, v)
+        # each query modality has its own pair of output projections, fused into one matmul
+        o_a, o_z = split(o)
+        out_a = F.linear(
+            o_a,
+            torch.cat([self.out_az.weight, self.out_aa.weight], 1),
+            self.out_az.bias + self.out_aa.bias,
         )
-        return out, new_kv
+        out_z = F.linear(
+            o_z,
+            torch.cat([self.out_zz.weight, self.out_za.weight], 1),
+            self.out_zz.bias + self.out_za.bias,
+        )
+        return interleave(out_a, out_z), (k, v)
+
+
+def apply_rope(x: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
+    """Rotate adjacent pairs of the head dimension by `rotation` (N, dh/2) complex
+    (from `RotaryEmbedding`): one complex multiply instead of six real ops and a stack."""
+    pairs = torch.view_as_complex(x.float().contiguous().view(*x.shape[:-1], -1, 2))
+    return torch.view_as_real(pairs * rotation).flatten(-2)
 
 
 def attention_masks(q_blocks: torch.Tensor, k_blocks: torch.Tensor, k_mods: torch.Tensor) -> dict:
-    """Block-causal mask, and its restrictions to state keys and to action keys."""
+    """Additive masks (0 where a query may attend, -inf elsewhere), shape (S, Nq, Nk):
+    block-causal (S = 1), and split into its state-key and action-key parts (S = 2)."""
     causal = block_causal_mask(q_blocks, k_blocks)
-    return {
-        "causal": causal,
-        "state_keys": causal & (k_mods == STATE),
-        "action_keys": causal & (k_mods == ACTION),
+    allowed = {
+        "causal": causal[None],
+        "split": torch.stack([causal & (k_mods == STATE), causal & (k_mods == ACTION)]),
     }
+    return {k: torch.zeros(m.shape, device=m.device).masked_fill(~m, float("-inf"))
+            for k, m in allowed.items()}
 
 
 class Block(nn.Module):
@@ -121,17 +151,33 @@ class Block(nn.Module):
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x, temb, q_blocks, prefix, masks):
+    def modulation(self, temb):
+        """AdaLN-zero shift, 1 + scale and gate for both sub-layers, per token."""
         if isinstance(temb, tuple):  # (table of distinct embeddings, index): few distinct taus
             table, inverse = temb
-            mod = self.ada(table)[inverse]
-        else:
-            mod = self.ada(temb)
-        sh1, sc1, g1, sh2, sc2, g2 = mod.chunk(6, dim=-1)
-        a, kv = self.attn(rms_norm(x) * (1 + sc1) + sh1, q_blocks, prefix, masks)
-        x = x + g1 * a
-        x = x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
+            return self._mod(table)[inverse].chunk(6, dim=-1)
+        return self._mod(temb).chunk(6, dim=-1)
+
+    def _mod(self, temb):
+        mod = self.ada(temb)
+        W = mod.shape[-1] // 6
+        one = mod.new_zeros(mod.shape[-1])
+        one[W : 2 * W] = 1
+        one[4 * W : 5 * W] = 1
+        return mod + one
+
+    def forward(self, x, temb, rope, prefix, masks):
+        sh1, sc1, g1, sh2, sc2, g2 = self.modulation(temb)
+        a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks)
+        x = torch.addcmul(x, g1, a)
+        x = torch.addcmul(x, g2, self.mlp(torch.addcmul(sh2, rms_norm(x), sc2)))
         return x, kv
+
+    def keys_values(self, x, temb, rope):
+        """Only this block's keys and values (what a cache needs from the last block)."""
+        sh1, sc1 = self.modulation(temb)[:2]
+        _, k, v = self.attn.keys_values(torch.addcmul(sh1, rms_norm(x), sc1), rope)
+        return k, v
 
 
 class Predictor(nn.Module):
@@ -146,6 +192,7 @@ class Predictor(nn.Module):
         self.start_token = nn.Parameter(torch.randn(W))
         self.modality_emb = nn.Parameter(torch.randn(2, W) * 0.02)
         self.time_emb = TimeEmbedding(W)
+        self.rope = RotaryEmbedding(cfg.head_dim)
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.depth))
         self.state_head = mlp_bn_head(
             W, cfg.head_hidden, cfg.latent_dim, zero_last=cfg.residual_head
@@ -175,7 +222,10 @@ class Predictor(nn.Module):
         With heads=False (building a cache of clean context) v_a and z_hat are None.
         """
         B, n, _ = z_slots.shape
-        dev = z_slots.device
+        dev, dt = z_slots.device, self.z_in.weight.dtype
+        # inputs follow the weights' precision (a bf16 copy for fast inference)
+        a_slots, z_slots = a_slots.to(dt), z_slots.to(dt)
+        z_prev = None if z_prev is None else z_prev.to(dt)
         a_tok = self.a_in(a_slots)
         if first_block == 0:
             a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
@@ -199,10 +249,14 @@ class Predictor(nn.Module):
         else:
             k_blocks, k_mods = q_blocks, q_mods
         masks = attention_masks(q_blocks, k_blocks, k_mods)  # shared by every layer
+        rope = self.rope(q_blocks)
         new = []
         for i, blk in enumerate(self.blocks):
+            if not heads and i == len(self.blocks) - 1:
+                new.append(blk.keys_values(x, temb, rope))  # its outputs would go unused
+                break
             prefix = cache.kv[i] if cache is not None else None
-            x, kv = blk(x, temb, q_blocks, prefix, masks)
+            x, kv = blk(x, temb, rope, prefix, masks)
             new.append(kv)
         if not heads:
             v_a = z_hat = None
