@@ -94,9 +94,7 @@ def main() -> None:
         "torch_threads": torch.get_num_threads(),
         "device": "cpu",
         "amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
-        "results": [
-            bench_preset(n, args.repeats, e) for n in args.presets for e in args.episodes
-        ],
+        "results": [bench_preset(n, args.repeats, e) for n in args.presets for e in args.episodes],
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=2))

@@ -99,6 +99,8 @@ class Config:
         ]:
             if v < 1:
                 raise ValueError(f"{name} must be >= 1, got {v}")
+        if self.plan.max_rows < 1:
+            raise ValueError(f"plan.max_rows must be >= 1, got {self.plan.max_rows}")
         if self.plan.precision not in ("auto", "fp32", "bf16"):
             raise ValueError(
                 f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.plan.precision!r}"

@@ -22,6 +22,8 @@ from ..model.world_model import WorldModel
 from .cem import cem
 from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_actions
 
+CPU_ROWS_PER_CALL = 3000
+
 
 class Paradigm:
     """Produces normalised action tokens (E, n, A) from a context window.
@@ -72,7 +74,10 @@ class CEMPlanning(Paradigm):
         z, a, z_goal = z[rows], a[rows], z_goal[rows]
         E = len(rows)
         cache = build_cache(pred, z, a) if self.cached else None
-        per_call = max(1, p.max_rows // N)  # episodes per predictor call
+        # on a CPU, calls of ~3000 rows keep the working set in cache: measured 1.7x
+        # faster than one 15,000-row call (50 episodes x 300 candidates, cpu preset)
+        rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL if z.device.type == "cpu" else p.max_rows)
+        per_call = max(1, rows_per_call // N)  # episodes per predictor call
         draws = iter(())
 
         def sample(_shape, generator):  # CEM's candidate noise, for all episodes

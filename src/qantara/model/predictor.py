@@ -133,8 +133,10 @@ def attention_masks(q_blocks: torch.Tensor, k_blocks: torch.Tensor, k_mods: torc
         "causal": causal[None],
         "split": torch.stack([causal & (k_mods == STATE), causal & (k_mods == ACTION)]),
     }
-    return {k: torch.zeros(m.shape, device=m.device).masked_fill(~m, float("-inf"))
-            for k, m in allowed.items()}
+    return {
+        k: torch.zeros(m.shape, device=m.device).masked_fill(~m, float("-inf"))
+        for k, m in allowed.items()
+    }
 
 
 class Block(nn.Module):
