@@ -36,6 +36,10 @@ class Paradigm:
     name = ""
     needs_goal = False
     context_frames = 1
+    # whether the context cache saves work: CEM reuses it across K steps, the horizon
+    # and every candidate; BC re-reads a 2-frame context twice (equal token work, plus
+    # a call), video-inverse three times (10 vs 12 token passes): measured slower
+    cache_pays = True
 
     def __init__(self, model: WorldModel, plan: PlanConfig, cached: bool, predictor=None):
         self.model, self.plan, self.cached = model, plan, cached
@@ -117,6 +121,7 @@ class CEMPlanning(Paradigm):
 class BehaviourCloning(Paradigm):
     name = "bc"
     context_frames = 2
+    cache_pays = False
 
     def _tokens(self, z, a, z_goal, g, rows):
         noise = self.noise(g, z.shape[0], rows, self.predictor.cfg.action_dim).to(z)
@@ -127,6 +132,7 @@ class BehaviourCloning(Paradigm):
 class VideoInverse(Paradigm):
     name = "video_inverse"
     context_frames = 2
+    cache_pays = False
 
     def _tokens(self, z, a, z_goal, g, rows):
         A = self.predictor.cfg.action_dim
@@ -190,8 +196,9 @@ class Policy:
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = plan or cfg.plan
         self.dtype = inference_dtype(plan.precision, device)
-        self.paradigm = PARADIGMS[paradigm](
-            self.model, plan, cached, predictor_in(self.model, self.dtype)
+        kind = PARADIGMS[paradigm]
+        self.paradigm = kind(
+            self.model, plan, cached and kind.cache_pays, predictor_in(self.model, self.dtype)
         )
         self.low = None if action_low is None else np.asarray(action_low, np.float32)
         self.high = None if action_high is None else np.asarray(action_high, np.float32)

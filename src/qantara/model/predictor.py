@@ -74,10 +74,11 @@ class Attention(nn.Module):
         tiny, and tiny bf16 matmuls and conversions cost more than they save on a CPU.
         """
         B, N, _ = x.shape
-        qkv = self.qkv(x).float().view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4)
-        w = torch.stack([self.q_norm.weight, self.k_norm.weight]).float()[:, None, None, None]
-        qk = apply_rope(F.rms_norm(qkv[:2], (self.dh,), eps=1e-6) * w, rope)
-        return qk[0], qk[1], qkv[2]
+        qkv = self.qkv(x).float().view(B, N, 3, self.h, self.dh)
+        w = torch.stack([self.q_norm.weight, self.k_norm.weight]).float()[:, None]  # (2, 1, dh)
+        qk = F.rms_norm(qkv[:, :, :2], (self.dh,), eps=1e-6) * w  # (B, N, 2, h, dh)
+        qk = apply_rope(qk, rope[:, None, None]).permute(2, 0, 3, 1, 4).contiguous()
+        return qk[0], qk[1], qkv[:, :, 2].transpose(1, 2).contiguous()
 
     def forward(self, x, rope, prefix: tuple | None, masks: dict):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`."""
@@ -98,24 +99,38 @@ class Attention(nn.Module):
         if prefix is not None:
             o = o + p[..., :-N] @ prefix[1]
         S = bias.shape[0]
-        # (B, N, S*inner): per query, [state-key output, action-key output]
-        o = o.view(B, self.h, S, N, self.dh).permute(0, 3, 2, 1, 4).reshape(B, N, -1)
-        o = o.to(x.dtype)
         if not self.split:
+            o = o.transpose(1, 2).reshape(B, N, -1).to(x.dtype)
             return self.out(o), (k, v)
-        # each query modality has its own pair of output projections, fused into one matmul
-        o_a, o_z = split(o)
-        out_a = F.linear(
-            o_a,
-            torch.cat([self.out_az.weight, self.out_aa.weight], 1),
-            self.out_az.bias + self.out_aa.bias,
-        )
-        out_z = F.linear(
-            o_z,
-            torch.cat([self.out_zz.weight, self.out_za.weight], 1),
-            self.out_zz.bias + self.out_za.bias,
-        )
-        return interleave(out_a, out_z), (k, v)
+        # rows grouped by query modality, each [state-key output | action-key output]:
+        # (2, B*n, S*inner), then one batched matmul with both modalities' fused projections
+        n = N // 2
+        o = o.view(B, self.h, S, n, 2, self.dh).permute(4, 0, 3, 2, 1, 5)
+        o = o.reshape(2, B * n, -1).to(x.dtype)
+        weight, bias_out = self.fused_out()
+        out = torch.baddbmm(bias_out, o, weight)  # (2, B*n, W)
+        return out.view(2, B, n, -1).permute(1, 2, 0, 3).reshape(B, N, -1), (k, v)
+
+    def fused_out(self):
+        """(2, S*inner, W) weights and (2, 1, W) biases, action queries first.
+
+        Rebuilt on every training step; kept while the weights are unchanged at inference."""
+        ps = (self.out_az, self.out_aa, self.out_zz, self.out_za)
+        key = tuple((m.weight._version, m.weight.data_ptr(), m.bias._version) for m in ps)
+        if torch.is_grad_enabled() or getattr(self, "_fused_key", None) != key:
+            weight = torch.stack(
+                [
+                    torch.cat([self.out_az.weight, self.out_aa.weight], 1).t(),
+                    torch.cat([self.out_zz.weight, self.out_za.weight], 1).t(),
+                ]
+            )
+            bias = torch.stack(
+                [self.out_az.bias + self.out_aa.bias, self.out_zz.bias + self.out_za.bias]
+            )
+            if torch.is_grad_enabled():
+                return weight, bias[:, None]
+            self._fused, self._fused_key = (weight.contiguous(), bias[:, None]), key
+        return self._fused
 
 
 def apply_rope(x: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
