@@ -38,7 +38,7 @@ def build_cache(predictor: Predictor, z: torch.Tensor, a: torch.Tensor) -> KVCac
     """Keys/values of the clean window (all tau = 1)."""
     R, h, _ = z.shape
     a_slots = torch.cat([torch.zeros_like(z[:, :1, :1]).expand(R, 1, a.shape[-1]), a], 1)
-    ones = torch.ones(R, h, device=z.device, dtype=z.dtype)
+    ones = torch.ones(1, h, device=z.device, dtype=z.dtype)  # one tau row for all R rows
     _, _, cache = predictor(a_slots, z, ones, ones, first_block=0, return_cache=True, heads=False)
     return cache
 
@@ -55,12 +55,11 @@ def query_target(
 
     z_hat is anchored on z_t = the last clean latent of the window.
     """
-    R = z_in.shape[0]
     dev, dt = z_in.device, z_in.dtype
     z_t = ctx.z[:, -1]
     if ctx.cache is not None:
-        ta = torch.full((R, 1), tau_a, device=dev, dtype=dt)
-        tz = torch.full((R, 1), tau_z, device=dev, dtype=dt)
+        ta = torch.full((1, 1), tau_a, device=dev, dtype=dt)  # broadcast over the R rows
+        tz = torch.full((1, 1), tau_z, device=dev, dtype=dt)
         v, zh = predictor(
             a_in[:, None],
             z_in[:, None],
@@ -74,8 +73,8 @@ def query_target(
     h = ctx.length
     a_slots = torch.cat([torch.zeros_like(a_in[:, None]), ctx.a, a_in[:, None]], 1)
     z_slots = torch.cat([ctx.z, z_in[:, None]], 1)
-    ta = torch.ones(R, h + 1, device=dev, dtype=dt)
-    tz = torch.ones(R, h + 1, device=dev, dtype=dt)
+    ta = torch.ones(1, h + 1, device=dev, dtype=dt)
+    tz = torch.ones(1, h + 1, device=dev, dtype=dt)
     ta[:, -1], tz[:, -1] = tau_a, tau_z
     z_prev = torch.cat([ctx.z[:, :1], ctx.z], 1)
     v, zh = predictor(a_slots, z_slots, ta, tz, z_prev=z_prev)
@@ -183,7 +182,7 @@ def rollout(
             if slid:
                 cache = build_cache(predictor, z, a)  # positions and block 0 changed
             else:
-                ones = torch.ones(R, 1, device=z.device, dtype=z.dtype)
+                ones = torch.ones(1, 1, device=z.device, dtype=z.dtype)
                 _, _, cache = predictor(
                     actions[:, i : i + 1],
                     z_next[:, None],

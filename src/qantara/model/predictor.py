@@ -233,7 +233,8 @@ class Predictor(nn.Module):
         """Run blocks first_block .. first_block+n-1 (earlier ones may come from `cache`).
 
         a_slots (B, n, A): action-slot inputs (ignored on block 0: the start token);
-        z_slots (B, n, D): state-slot inputs; tau_a, tau_z (B, n);
+        z_slots (B, n, D): state-slot inputs; tau_a, tau_z (B, n), or (1, n) when every
+        row shares them (inference): the modulation is then computed once and broadcast;
         z_prev (B, n, D): the clean previous latent z_t anchoring each block's residual.
         Returns v_a (B, n, A), z_hat (B, n, D) and, if asked, the cache including these tokens.
         With heads=False (building a cache of clean context) v_a and z_hat are None.
