@@ -280,3 +280,12 @@ def test_bf16_inference_copies_the_predictor_and_stays_close():
     assert low.dtype == torch.bfloat16
     err = (low.float() - ref).norm() / ref.norm()
     assert err < 0.03, err
+
+
+def test_auto_precision_keeps_one_row_paradigms_in_fp32_on_cpu():
+    model, cfg = _random_model(6)
+    cfg.plan.precision = "auto"
+    for name in ("bc", "video_inverse"):
+        assert Policy(model, cfg, _norm(2), name).dtype == torch.float32
+    cem_dtype = Policy(model, cfg, _norm(2), "cem").dtype
+    assert cem_dtype == inference_dtype("auto", "cpu")

@@ -87,3 +87,22 @@ def test_config_round_trips_and_rejects_bad_values():
     c = apply_overrides(preset("cpu"), ["objective.modes=forward,policy", "objective.gamma=0.5"])
     assert c.objective.modes == ("forward", "policy") and c.objective.gamma == 0.5
     assert set(EDGES) >= set(c.objective.modes)
+    with pytest.raises(ValueError, match="plan.precision"):
+        apply_overrides(preset("cpu"), ["plan.precision=fp8"])
+    with pytest.raises(ValueError, match="plan.max_rows"):
+        apply_overrides(preset("cpu"), ["plan.max_rows=0"])
+    assert apply_overrides(preset("cpu"), ["plan.precision=bf16"]).plan.precision == "bf16"
+
+
+def test_eval_plan_overrides_are_typed_and_checked():
+    from qantara.eval.cli import parse_plan
+
+    assert parse_plan(["candidates=100", "init_std=0.5", "precision=fp32"]) == {
+        "candidates": 100,
+        "init_std": 0.5,
+        "precision": "fp32",
+    }
+    with pytest.raises(ValueError, match="key=value"):
+        parse_plan(["candidatez=100"])
+    with pytest.raises(ValueError, match="not a int"):
+        parse_plan(["candidates=many"])

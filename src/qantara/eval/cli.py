@@ -24,7 +24,11 @@ def parse_plan(items: list[str]) -> dict:
 
 
 def cmd_eval(args) -> int:
+    import time
+
     from .evaluate import evaluate, markdown_table, save_result
+
+    t0 = time.perf_counter()
 
     names = ["cem", "bc", "video_inverse"] if args.paradigm == "all" else [args.paradigm]
     plan = parse_plan(args.plan)
@@ -42,6 +46,7 @@ def cmd_eval(args) -> int:
         plan_overrides=plan,
     )
     res["command"] = args.command_line
+    res["wall_seconds_total"] = time.perf_counter() - t0  # load, every paradigm, GIF
     print(markdown_table(res))
     if args.out:
         save_result(args.out, res)

@@ -31,6 +31,7 @@ def evaluate(
     model, cfg, norm, doc = checkpoint.load(ckpt, map_location=device)
     for k, v in (plan_overrides or {}).items():
         setattr(cfg.plan, k, v)
+    cfg.validate()  # an override such as elites > candidates fails here, by name
     out: dict = {
         "checkpoint": doc["folder"],
         "data": str(data_path),
@@ -59,8 +60,8 @@ def evaluate(
                 device=device,
                 cached=cached,
             )
-            out["precision"] = str(policy.dtype).replace("torch.", "")
-            out["cached"] = cached
+            precision = str(policy.dtype).replace("torch.", "")
+            path = "cached" if policy.paradigm.cached else "full recompute"
             r = run_episodes(
                 env,
                 policy,
@@ -84,6 +85,8 @@ def evaluate(
             "started_solved": int(sum(started)),
             "ms_per_step": float(np.mean(ms)),
             "wall_seconds": time.perf_counter() - t_start,
+            "predictor_precision": precision,
+            "rollout": path,
         }
     if len(paradigms) > 1 and "cem" in paradigms and "bc" in paradigms:
         out["latency_ratio_cem_over_bc"] = (

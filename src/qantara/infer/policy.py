@@ -40,6 +40,9 @@ class Paradigm:
     # and every candidate; BC re-reads a 2-frame context twice (equal token work, plus
     # a call), video-inverse three times (10 vs 12 token passes): measured slower
     cache_pays = True
+    # CEM's calls carry hundreds of rows, where bf16 matmuls win on AMX CPUs; BC and
+    # video-inverse calls carry one row per episode, measured slower in bf16 on a CPU
+    large_calls = True
 
     def __init__(self, model: WorldModel, plan: PlanConfig, cached: bool, predictor=None):
         self.model, self.plan, self.cached = model, plan, cached
@@ -78,8 +81,9 @@ class CEMPlanning(Paradigm):
         z, a, z_goal = z[rows], a[rows], z_goal[rows]
         E = len(rows)
         cache = build_cache(pred, z, a) if self.cached else None
-        # on a CPU, calls of ~3000 rows keep the working set in cache: measured 1.7x
-        # faster than one 15,000-row call (50 episodes x 300 candidates, cpu preset)
+        # on a CPU, calls of ~3000 rows keep the working set in cache: one CEM iteration
+        # over 50 episodes x 300 candidates measured 1.28x faster than in one 15,000-row
+        # call (results/rows-per-call.json)
         rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL if z.device.type == "cpu" else p.max_rows)
         per_call = max(1, rows_per_call // N)  # episodes per predictor call
         draws = iter(())
@@ -122,6 +126,7 @@ class BehaviourCloning(Paradigm):
     name = "bc"
     context_frames = 2
     cache_pays = False
+    large_calls = False
 
     def _tokens(self, z, a, z_goal, g, rows):
         noise = self.noise(g, z.shape[0], rows, self.predictor.cfg.action_dim).to(z)
@@ -133,6 +138,7 @@ class VideoInverse(Paradigm):
     name = "video_inverse"
     context_frames = 2
     cache_pays = False
+    large_calls = False
 
     def _tokens(self, z, a, z_goal, g, rows):
         A = self.predictor.cfg.action_dim
@@ -195,8 +201,10 @@ class Policy:
         self.model = model.to(device).eval()
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = plan or cfg.plan
-        self.dtype = inference_dtype(plan.precision, device)
         kind = PARADIGMS[paradigm]
+        self.dtype = inference_dtype(plan.precision, device)
+        if plan.precision == "auto" and str(device) == "cpu" and not kind.large_calls:
+            self.dtype = torch.float32
         self.paradigm = kind(
             self.model, plan, cached and kind.cache_pays, predictor_in(self.model, self.dtype)
         )

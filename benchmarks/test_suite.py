@@ -1,0 +1,44 @@
+"""Time the CI entry point (ruff + the test suite) and write results/test-suite.json.
+
+python benchmarks/test_suite.py [--out results/test-suite.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import resource
+import subprocess
+import time
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default="results/test-suite.json")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        ["bash", ".ci/run"], capture_output=True, text=True, cwd=Path(__file__).parents[1]
+    )
+    wall = time.perf_counter() - t0
+    out = proc.stdout + proc.stderr
+    print(out[-3000:])
+    counts = {k: int(n) for n, k in re.findall(r"(\d+) (passed|failed|error)", out)}
+    secs = re.findall(r"in ([\d.]+)s", out)
+    doc = {
+        "command": "python benchmarks/test_suite.py  # runs bash .ci/run; .venv already installed",
+        "returncode": proc.returncode,
+        "tests_passed": counts.get("passed", 0),
+        "tests_failed": counts.get("failed", 0) + counts.get("error", 0),
+        "pytest_seconds": float(secs[-1]) if secs else None,
+        "wall_seconds_including_ruff": wall,
+        "max_rss_kib_of_children": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+    }
+    Path(args.out).write_text(json.dumps(doc, indent=2))
+    print(json.dumps(doc, indent=2))
+
+
+if __name__ == "__main__":
+    main()
