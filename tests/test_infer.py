@@ -289,3 +289,37 @@ def test_auto_precision_keeps_one_row_paradigms_in_fp32_on_cpu():
         assert Policy(model, cfg, _norm(2), name).dtype == torch.float32
     cem_dtype = Policy(model, cfg, _norm(2), "cem").dtype
     assert cem_dtype == inference_dtype("auto", "cpu")
+
+
+def test_cached_and_full_cem_pick_the_same_elites_every_iteration(monkeypatch):
+    import qantara.infer.policy as policy_mod
+
+    model, cfg = _random_model(7)
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 24, 5, 3
+    E, D, A = 3, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    g0 = torch.Generator().manual_seed(2)
+    z, goal = torch.randn(E, 1, D, generator=g0), torch.randn(E, D, generator=g0)
+    costs = {}
+    for cached in (True, False):
+        seen = costs[cached] = []
+
+        def recording_cem(cost, *args, seen=seen, **kw):
+            def record(c):
+                out = cost(c)
+                seen.append(out)
+                return out
+
+            return cem(record, *args, **kw)
+
+        monkeypatch.setattr(policy_mod, "cem", recording_cem)
+        p = PARADIGMS["cem"](model, cfg.plan, cached=cached)
+        with torch.no_grad():
+            p.tokens(z, z.new_zeros(E, 0, A), goal, torch.Generator().manual_seed(3))
+    assert len(costs[True]) == cfg.plan.iterations
+    for c_cached, c_full in zip(costs[True], costs[False]):
+        torch.testing.assert_close(c_cached, c_full, atol=1e-5, rtol=1e-6)
+        elites = [
+            c.topk(cfg.plan.elites, dim=1, largest=False).indices.sort(1).values
+            for c in (c_cached, c_full)
+        ]
+        assert torch.equal(*elites)

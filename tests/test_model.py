@@ -106,3 +106,18 @@ def test_eval_plan_overrides_are_typed_and_checked():
         parse_plan(["candidatez=100"])
     with pytest.raises(ValueError, match="not a int"):
         parse_plan(["candidates=many"])
+
+
+def test_training_and_inference_attention_paths_agree():
+    """Training uses the fused kernel (and its backward), inference the explicit small one."""
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    pred = randomise_zero_init(WorldModel(cfg)).predictor.eval()
+    B, n, D, A = 5, 4, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    args = (torch.randn(B, n, A), torch.randn(B, n, D), torch.rand(B, n), torch.rand(B, n))
+    zp = torch.randn(B, n, D)
+    v_train, z_train = pred(*args, z_prev=zp)  # grad enabled: fused path
+    with torch.no_grad():
+        v_inf, z_inf = pred(*args, z_prev=zp)
+    torch.testing.assert_close(v_train.detach(), v_inf, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(z_train.detach(), z_inf, atol=1e-5, rtol=1e-5)

@@ -84,20 +84,11 @@ class Attention(nn.Module):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`."""
         B, N, _ = x.shape
         q, k, v = self.keys_values(x, rope)
-        # a few keys per query: explicit scores beat the fused kernel's per-row overhead,
-        # and the split passes share one score matrix
-        s = q @ k.transpose(-1, -2)
-        if prefix is not None:
-            s = torch.cat([q @ prefix[0].transpose(-1, -2), s], -1)
         bias = masks["split"] if self.split else masks["causal"]  # (S, N, Nk): 0 or -inf
-        s = torch.add(bias, s[:, :, None], alpha=self.dh**-0.5)
-        # softmax by hand: the library kernel is several times slower on rows this short
-        e = (s - s.amax(-1, keepdim=True)).exp()
-        p = e / e.sum(-1, keepdim=True)
-        p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
-        o = p[..., -N:] @ v
-        if prefix is not None:
-            o = o + p[..., :-N] @ prefix[1]
+        if torch.is_grad_enabled() and prefix is None:
+            o = self._fused_attention(q, k, v, bias)
+        else:
+            o = self._small_attention(q, k, v, prefix, bias)
         S = bias.shape[0]
         if not self.split:
             o = o.transpose(1, 2).reshape(B, N, -1).to(x.dtype)
@@ -110,6 +101,29 @@ class Attention(nn.Module):
         weight, bias_out = self.fused_out()
         out = torch.baddbmm(bias_out, o, weight)  # (2, B*n, W)
         return out.view(2, B, n, -1).permute(1, 2, 0, 3).reshape(B, N, -1), (k, v)
+
+    def _fused_attention(self, q, k, v, bias):
+        """Training: the library kernel and its backward, one pass per key modality."""
+        p = self.dropout if self.training else 0.0
+        outs = [F.scaled_dot_product_attention(q, k, v, attn_mask=m, dropout_p=p) for m in bias]
+        return torch.stack(outs, 2).flatten(2, 3)  # (B, h, S*N, dh)
+
+    def _small_attention(self, q, k, v, prefix, bias):
+        """Inference, a few keys per query: explicit scores beat the fused kernel's per-row
+        overhead on a CPU, and the split passes share one score matrix."""
+        N = q.shape[2]
+        s = q @ k.transpose(-1, -2)
+        if prefix is not None:
+            s = torch.cat([q @ prefix[0].transpose(-1, -2), s], -1)
+        s = torch.add(bias, s[:, :, None], alpha=self.dh**-0.5)
+        # softmax by hand: the library kernel is several times slower on rows this short
+        e = (s - s.amax(-1, keepdim=True)).exp()
+        p = e / e.sum(-1, keepdim=True)
+        p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
+        o = p[..., -N:] @ v
+        if prefix is not None:
+            o = o + p[..., :-N] @ prefix[1]
+        return o
 
     def fused_out(self):
         """(2, S*inner, W) weights and (2, 1, W) biases, action queries first.
