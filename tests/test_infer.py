@@ -236,6 +236,9 @@ def test_tokens_do_not_depend_on_other_episodes_or_on_the_row_cap(paradigm):
     torch.testing.assert_close(some[active], everyone[active], atol=1e-5, rtol=0)
     torch.testing.assert_close(capped, some, atol=1e-5, rtol=0)
     assert (some[~active] == 0).all()
+    with torch.no_grad():
+        nobody = p.tokens(z, a, goal, torch.Generator(), active=torch.zeros(E, dtype=torch.bool))
+    assert nobody.shape == everyone.shape and (nobody == 0).all()
 
 
 def test_solved_episodes_are_no_longer_planned_or_stepped():

@@ -51,12 +51,18 @@ class Paradigm:
     def tokens(self, z, a, z_goal, g: torch.Generator, active=None) -> torch.Tensor:
         E = z.shape[0]
         rows = torch.arange(E) if active is None else torch.as_tensor(active).nonzero()[:, 0]
+        if len(rows) == 0:  # nobody left to plan for
+            return z.new_zeros(E, self.tokens_per_call, self.predictor.cfg.action_dim)
         out = self._tokens(z, a, z_goal, g, rows.to(z.device))
         if len(rows) == E:
             return out
         full = out.new_zeros((E,) + out.shape[1:])
         full[rows.to(z.device)] = out
         return full
+
+    @property
+    def tokens_per_call(self) -> int:
+        return 1
 
     def _tokens(self, z, a, z_goal, g, rows) -> torch.Tensor:
         raise NotImplementedError
@@ -73,6 +79,10 @@ class CEMPlanning(Paradigm):
     name = "cem"
     needs_goal = True
     context_frames = 1
+
+    @property
+    def tokens_per_call(self) -> int:
+        return self.plan.horizon
 
     def _tokens(self, z, a, z_goal, g, rows):
         p, pred = self.plan, self.predictor
