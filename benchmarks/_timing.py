@@ -1,9 +1,13 @@
-"""Shared timing helper: warm-up, then the median of repeats (machines are noisy)."""
+"""Shared benchmark helpers: timing (warm-up, then the median of repeats: machines are
+noisy) and writing a result file."""
 
 from __future__ import annotations
 
+import json
+import os
 import statistics
 import time
+from pathlib import Path
 
 
 def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
@@ -15,3 +19,13 @@ def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def write_result(path, doc: dict) -> None:
+    """Write `doc` as JSON (atomically: a killed run leaves the old file) and print it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(doc, indent=2))
+    os.replace(tmp, path)
+    print(json.dumps(doc, indent=2))

@@ -11,7 +11,6 @@ at the start. Writes results/collect-<env>.json.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 import tempfile
@@ -20,9 +19,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from qantara import envs
-from qantara.data.collect import collect
-from qantara.data.stats import started_solved
+sys.path.insert(0, str(Path(__file__).parent))
+from _timing import write_result  # noqa: E402
+
+from qantara import envs  # noqa: E402
+from qantara.data.collect import collect  # noqa: E402
+from qantara.data.stats import started_solved  # noqa: E402
 
 GOAL = 25
 
@@ -34,7 +36,8 @@ def windows(ep_len, ep_off):
 
 
 def pusht_stats(f) -> dict:
-    from qantara.envs.pusht import ANGLE_TOL, POS_TOL, wrap
+    from qantara.envs.checks import wrap_angle as wrap
+    from qantara.envs.pusht import ANGLE_TOL, POS_TOL
 
     st = f["state"][()]
     rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
@@ -57,7 +60,8 @@ def pusht_stats(f) -> dict:
 
 
 def reacher_stats(f) -> dict:
-    from qantara.envs.reacher import TOLERANCE, wrap
+    from qantara.envs.checks import wrap_angle as wrap
+    from qantara.envs.reacher import TOLERANCE
 
     st = f["state"][()]
     rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
@@ -109,9 +113,7 @@ def main() -> None:
                 doc["data"] = STATS[args.env](f)
         doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
     out = Path(args.out or f"results/collect-{args.env}.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(out, doc)
 
 
 if __name__ == "__main__":

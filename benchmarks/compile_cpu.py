@@ -10,7 +10,6 @@ reported apart. Random weights, one episode, 300 candidates.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 import time
@@ -19,10 +18,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds  # noqa: E402
-from planning import random_model  # noqa: E402
-
-from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
+from _timing import median_seconds, write_result  # noqa: E402
+from planning import cem_iteration  # noqa: E402
 
 
 def main() -> None:
@@ -32,18 +29,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="results/compile-cpu.json")
     args = ap.parse_args()
-    model = random_model(args.preset)
-    plan = model.cfg.plan
-    plan.iterations = 1
-    D, A = model.cfg.predictor.latent_dim, model.cfg.predictor.action_dim
-    z, a, goal = torch.randn(1, 1, D), torch.zeros(1, 0, A), torch.randn(1, D)
-    pred = predictor_in(model, inference_dtype(args.precision))
-    p = PARADIGMS["cem"](model, plan, True, pred)
-
-    def call():
-        with torch.inference_mode():
-            p.tokens(z, a, goal, torch.Generator().manual_seed(0))
-
+    call, pred, _ = cem_iteration(args.preset, 1, args.precision)
     eager = 1000 * median_seconds(call, args.repeats)
     for blk in pred.blocks:
         blk.forward = torch.compile(blk.forward, dynamic=True)
@@ -60,9 +46,7 @@ def main() -> None:
         "compiled_over_eager": compiled / eager,
         "first_call_with_compile_s": first,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ fast look rendering 1 frame in 5. Writes results/collect-cube.json.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import statistics
 import sys
@@ -22,9 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from qantara.data.collect import collect
-from qantara.data.stats import started_solved
-from qantara.envs.cube import CubeEnv
+sys.path.insert(0, str(Path(__file__).parent))
+from _timing import write_result  # noqa: E402
+
+from qantara.data.collect import collect  # noqa: E402
+from qantara.data.stats import started_solved  # noqa: E402
+from qantara.envs.cube import CubeEnv  # noqa: E402
 
 
 def step_ms(env: CubeEnv, steps: int, rng) -> float:
@@ -87,9 +89,7 @@ def main() -> None:
             }
             if name == "fast_render_every_5":
                 doc["started_solved"] = started_solved("cube", path)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

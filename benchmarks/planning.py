@@ -12,7 +12,6 @@ picks on CUDA and on CPUs with AMX). Horizon 5, 300 candidates, the preset's K;
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds  # noqa: E402
+from _timing import median_seconds, write_result  # noqa: E402
 
 from qantara.config import preset  # noqa: E402
 from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
@@ -35,6 +34,24 @@ def random_model(name: str) -> WorldModel:
             if p.abs().sum() == 0:
                 p.normal_(0, 0.02)
     return model
+
+
+def cem_iteration(name: str, episodes: int, precision: str):
+    """One cached CEM iteration on random weights, from one frame per episode:
+    returns (call, the predictor it runs, the plan config)."""
+    model = random_model(name)
+    plan = model.cfg.plan
+    plan.iterations = 1
+    D, A = model.cfg.predictor.latent_dim, model.cfg.predictor.action_dim
+    z, a, goal = torch.randn(episodes, 1, D), torch.zeros(episodes, 0, A), torch.randn(episodes, D)
+    pred = predictor_in(model, inference_dtype(precision))
+    p = PARADIGMS["cem"](model, plan, True, pred)
+
+    def call():
+        with torch.inference_mode():
+            p.tokens(z, a, goal, torch.Generator().manual_seed(0))
+
+    return call, pred, plan
 
 
 VARIANTS = (("full", "fp32"), ("cached", "fp32"), ("full", "bf16"), ("cached", "bf16"))
@@ -96,9 +113,7 @@ def main() -> None:
         "amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
         "results": [bench_preset(n, args.repeats, e) for n in args.presets for e in args.episodes],
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

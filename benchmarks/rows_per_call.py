@@ -10,7 +10,6 @@ rows of one predictor call (the policy uses CPU_ROWS_PER_CALL on a CPU).
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -18,11 +17,10 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds  # noqa: E402
-from planning import random_model  # noqa: E402
+from _timing import median_seconds, write_result  # noqa: E402
+from planning import cem_iteration  # noqa: E402
 
 from qantara.infer import policy as policy_mod  # noqa: E402
-from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
 
 
 def main() -> None:
@@ -34,34 +32,22 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", default="results/rows-per-call.json")
     args = ap.parse_args()
-    model = random_model(args.preset)
-    plan = model.cfg.plan
-    plan.iterations = 1
-    D, A, E = model.cfg.predictor.latent_dim, model.cfg.predictor.action_dim, args.episodes
-    z, a, goal = torch.randn(E, 1, D), torch.zeros(E, 0, A), torch.randn(E, D)
-    p = PARADIGMS["cem"](model, plan, True, predictor_in(model, inference_dtype(args.precision)))
+    call, _, plan = cem_iteration(args.preset, args.episodes, args.precision)
     rows = {}
     for r in args.rows:
         policy_mod.CPU_ROWS_PER_CALL = r
-
-        def call():
-            with torch.inference_mode():
-                p.tokens(z, a, goal, torch.Generator().manual_seed(0))
-
         rows[str(r)] = 1000 * median_seconds(call, args.repeats)
         print(f"{r} rows per call: {rows[str(r)]:.0f} ms per CEM iteration", flush=True)
     doc = {
         "command": "python benchmarks/rows_per_call.py " + shlex.join(sys.argv[1:]),
         "preset": args.preset,
-        "episodes": E,
+        "episodes": args.episodes,
         "candidates": plan.candidates,
         "precision": args.precision,
         "torch_threads": torch.get_num_threads(),
         "cem_iteration_ms_by_rows_per_call": rows,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

@@ -6,12 +6,15 @@ python benchmarks/test_suite.py [--out results/test-suite.json]
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import resource
 import subprocess
+import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _timing import write_result  # noqa: E402
 
 
 def main() -> None:
@@ -36,8 +39,7 @@ def main() -> None:
         "wall_seconds_including_ruff": wall,
         "max_rss_kib_of_children": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
     }
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

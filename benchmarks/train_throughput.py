@@ -9,7 +9,6 @@ on one batch of frames, which is how the preset's CNN was chosen.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import shlex
@@ -19,7 +18,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds  # noqa: E402
+from _timing import median_seconds, write_result  # noqa: E402
 
 from qantara.config import preset  # noqa: E402
 from qantara.model.encoder import Encoder, EncoderConfig  # noqa: E402
@@ -141,9 +140,7 @@ def main() -> None:
     if torch.cuda.is_available():
         doc["presets"].append(step_time("paper", "cuda", args.repeats))
     doc["encoder_candidates_cpu"] = encoder_candidates(args.repeats)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2))
-    print(json.dumps(doc, indent=2))
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from qantara.data.collect import collect
-from qantara.envs.reacher import ReacherEnv, ReacherExpert, inverse_kinematics, wrap
+from qantara.envs.checks import wrap_angle as wrap
+from qantara.envs.reacher import ReacherEnv, ReacherExpert, inverse_kinematics
 
 from .conftest import replay_hit_rate, same_bytes
 

@@ -1,4 +1,5 @@
-"""Input checks shared by every environment: bad actions fail loudly, with the env's name."""
+"""Pieces shared by the environments: the action check (bad actions fail loudly, with the
+env's name), angle wrapping and the gymnasium step result."""
 
 from __future__ import annotations
 
@@ -11,3 +12,13 @@ def checked_action(action, dim: int, env_name: str) -> np.ndarray:
     if a.shape != (dim,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{env_name} action must be {dim} finite numbers, got {action!r}")
     return np.clip(a, -1.0, 1.0)
+
+
+def wrap_angle(a):
+    """Angle(s) to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def step_result(obs: dict, success: bool, state: np.ndarray) -> tuple:
+    """gymnasium's (obs, reward, terminated, truncated, info): reward 1 on success, no end."""
+    return obs, float(success), False, False, {"success": success, "state": state}

@@ -25,7 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action  # noqa: E402
+from .checks import checked_action, step_result  # noqa: E402
 
 SUCCESS_RADIUS = 0.04
 CUBE_QPOS = slice(14, 17)
@@ -184,14 +184,7 @@ class CubeEnv(gym.Env):
         a = checked_action(action, self.action_space.shape[0], "Cube")
         _, _, _, _, info = self._og.step(a)
         self._info = info
-        success = self.is_success()
-        return (
-            self._obs(),
-            float(success),
-            False,
-            False,
-            {"success": success, "state": self.get_state()},
-        )
+        return step_result(self._obs(), self.is_success(), self.get_state())
 
     def render(self) -> np.ndarray:
         """The frame of the current state (after mj_step MuJoCo's positions lag one

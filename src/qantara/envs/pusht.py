@@ -20,7 +20,7 @@ import numpy as np
 import pymunk
 from PIL import Image, ImageDraw
 
-from .checks import checked_action
+from .checks import checked_action, wrap_angle
 
 BOARD = 512.0
 AGENT_RADIUS = 15.0
@@ -29,10 +29,6 @@ FIXED_GOAL = np.array([256.0, 256.0, np.pi / 4])
 K_P, K_V = 100.0, 20.0
 ACTION_SCALE = 100.0
 POS_TOL, ANGLE_TOL, COVERAGE_TOL = 20.0, np.pi / 9, 0.95
-
-
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def tee_polygons() -> list[list[tuple[float, float]]]:
@@ -152,7 +148,7 @@ class PushTEnv(gym.Env):
         if self.task == "pusht-fixed":
             return coverage(s[2:5]) > COVERAGE_TOL
         pos_err = np.linalg.norm(s[:4] - self.goal[:4])
-        return bool(pos_err < POS_TOL and abs(wrap(s[4] - self.goal[4])) < ANGLE_TOL)
+        return bool(pos_err < POS_TOL and abs(wrap_angle(s[4] - self.goal[4])) < ANGLE_TOL)
 
     # -- gymnasium API ----------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -21,15 +21,10 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action  # noqa: E402
+from .checks import checked_action, step_result, wrap_angle  # noqa: E402
 
 LINK = 0.12  # both links (body offsets in reacher.xml)
 TOLERANCE = 0.05  # rad, per joint
-
-
-def wrap(a):
-    """Angle(s) to (-pi, pi]."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 class ReacherEnv(gym.Env):
@@ -88,7 +83,7 @@ class ReacherEnv(gym.Env):
         self.goal_qpos = state[:2].copy()
 
     def is_success(self) -> bool:
-        return bool(np.all(np.abs(wrap(self.physics.data.qpos - self.goal_qpos)) < TOLERANCE))
+        return bool(np.all(np.abs(wrap_angle(self.physics.data.qpos - self.goal_qpos)) < TOLERANCE))
 
     def fingertip(self) -> np.ndarray:
         return self.physics.named.data.geom_xpos["finger"][:2].copy()
@@ -114,14 +109,7 @@ class ReacherEnv(gym.Env):
         for _ in range(self.action_repeat):
             p.set_control(a)
             p.step(self._substeps)
-        success = self.is_success()
-        return (
-            self._obs(),
-            float(success),
-            False,
-            False,
-            {"success": success, "state": self.get_state()},
-        )
+        return step_result(self._obs(), self.is_success(), self.get_state())
 
     def render(self) -> np.ndarray:
         return self.physics.render(self.image_size, self.image_size, camera_id=0)
@@ -145,7 +133,7 @@ def inverse_kinematics(point, q_now) -> np.ndarray:
     best, best_cost = None, np.inf
     for q2 in (np.arccos(c2), -np.arccos(c2)):
         q1 = np.arctan2(y, x) - np.arctan2(LINK * np.sin(q2), LINK + LINK * np.cos(q2))
-        q = np.array([q_now[0] + wrap(q1 - q_now[0]), q2])  # shoulder: nearest turn
+        q = np.array([q_now[0] + wrap_angle(q1 - q_now[0]), q2])  # shoulder: nearest turn
         cost = np.abs(q - q_now).sum()
         if cost < best_cost:
             best, best_cost = q, cost
@@ -172,7 +160,7 @@ class ReacherExpert:
     def __call__(self) -> np.ndarray:
         p = self.env.physics
         err = self.q_goal - p.data.qpos
-        err[0] = wrap(err[0])
+        err[0] = wrap_angle(err[0])
         u = 10.0 * err - 0.5 * p.data.qvel
         if self.noise > 0:
             u = u + self.rng.normal(0.0, self.noise, 2)

@@ -51,13 +51,14 @@ class Paradigm:
     def tokens(self, z, a, z_goal, g: torch.Generator, active=None) -> torch.Tensor:
         E = z.shape[0]
         rows = torch.arange(E) if active is None else torch.as_tensor(active).nonzero()[:, 0]
+        rows = rows.to(z.device)
         if len(rows) == 0:  # nobody left to plan for
             return z.new_zeros(E, self.tokens_per_call, self.predictor.cfg.action_dim)
-        out = self._tokens(z, a, z_goal, g, rows.to(z.device))
+        out = self._tokens(z, a, z_goal, g, rows)
         if len(rows) == E:
             return out
         full = out.new_zeros((E,) + out.shape[1:])
-        full[rows.to(z.device)] = out
+        full[rows] = out
         return full
 
     @property
@@ -94,18 +95,17 @@ class CEMPlanning(Paradigm):
         # on a CPU, calls of ~3000 rows keep the working set in cache: one CEM iteration
         # over 50 episodes x 300 candidates measured 1.28x faster than in one 15,000-row
         # call (results/rows-per-call.json)
-        rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL if z.device.type == "cpu" else p.max_rows)
+        on_cpu = z.device.type == "cpu"
+        rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows
         per_call = max(1, rows_per_call // N)  # episodes per predictor call
-        draws = iter(())
+        xi_all = None  # this iteration's rollout noise, drawn with its candidates
 
-        def sample(_shape, generator):  # CEM's candidate noise, for all episodes
-            nonlocal draws
-            # the rollout noise xi of this iteration, for all episodes x candidates
-            draws = self.noise(g, E_all, rows, N, H, max(K - 1, 0), D).to(z)
+        def sample(_shape, generator):  # per iteration: xi, then the candidate noise
+            nonlocal xi_all
+            xi_all = self.noise(generator, E_all, rows, N, H, max(K - 1, 0), D).to(z)
             return self.noise(generator, E_all, rows, N, H, A)
 
         def cost(cand):  # (E, N, H, A) -> (E, N)
-            xi_all = draws
             out = []
             for e0 in range(0, E, per_call):
                 e1 = min(E, e0 + per_call)
@@ -164,9 +164,10 @@ class VideoInverse(Paradigm):
         return acts[:, None]
 
 
-def inference_dtype(precision: str, device="cpu") -> torch.dtype:
+def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> torch.dtype:
     """The predictor's inference precision. 'auto' = bf16 where matmuls run natively
-    in bf16 (CUDA, and CPUs with AMX tiles), fp32 elsewhere (bf16 emulation is slower)."""
+    in bf16: CUDA, and CPUs with AMX tiles for paradigms with `large_calls` (one-row
+    calls are slower in bf16 on a CPU); fp32 elsewhere (bf16 emulation is slower)."""
     if precision == "fp32":
         return torch.float32
     if precision == "bf16":
@@ -176,7 +177,7 @@ def inference_dtype(precision: str, device="cpu") -> torch.dtype:
     if str(device).startswith("cuda"):
         return torch.bfloat16
     amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
-    return torch.bfloat16 if str(device) == "cpu" and amx else torch.float32
+    return torch.bfloat16 if str(device) == "cpu" and amx and large_calls else torch.float32
 
 
 def predictor_in(model: WorldModel, dtype: torch.dtype):
@@ -212,9 +213,7 @@ class Policy:
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = plan or cfg.plan
         kind = PARADIGMS[paradigm]
-        self.dtype = inference_dtype(plan.precision, device)
-        if plan.precision == "auto" and str(device) == "cpu" and not kind.large_calls:
-            self.dtype = torch.float32
+        self.dtype = inference_dtype(plan.precision, device, kind.large_calls)
         self.paradigm = kind(
             self.model, plan, cached and kind.cache_pays, predictor_in(self.model, self.dtype)
         )

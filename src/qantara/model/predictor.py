@@ -183,19 +183,14 @@ class Block(nn.Module):
         nn.init.zeros_(self.ada[1].bias)
 
     def modulation(self, temb):
-        """AdaLN-zero shift, 1 + scale and gate for both sub-layers, per token."""
-        if isinstance(temb, tuple):  # (table of distinct embeddings, index): few distinct taus
-            table, inverse = temb
-            return self._mod(table)[inverse].chunk(6, dim=-1)
-        return self._mod(temb).chunk(6, dim=-1)
-
-    def _mod(self, temb):
+        """AdaLN-zero shift, 1 + scale and gate for both sub-layers, per token (or one
+        row of tokens broadcast over the batch)."""
         mod = self.ada(temb)
         W = mod.shape[-1] // 6
         one = mod.new_zeros(mod.shape[-1])
         one[W : 2 * W] = 1
         one[4 * W : 5 * W] = 1
-        return mod + one
+        return (mod + one).chunk(6, dim=-1)
 
     def forward(self, x, temb, rope, prefix, masks):
         sh1, sc1, g1, sh2, sc2, g2 = self.modulation(temb)
@@ -263,17 +258,8 @@ class Predictor(nn.Module):
             a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
         z_tok = self.z_in(z_slots)
         x = interleave(a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE])
-        tau = interleave(tau_a, tau_z)
-        if tau.numel() >= 64:
-            # inference uses a handful of tau values: embed and modulate each once
-            uniq, inverse = torch.unique(tau, return_inverse=True)
-            temb = (
-                (self.time_emb(uniq).to(x.dtype), inverse)
-                if len(uniq) * 4 <= tau.numel()
-                else self.time_emb(tau).to(x.dtype)
-            )
-        else:
-            temb = self.time_emb(tau).to(x.dtype)
+        # inference passes one tau row for all rows: embedded and modulated once
+        temb = self.time_emb(interleave(tau_a, tau_z)).to(x.dtype)
         q_blocks = block_index(2 * n, dev) + first_block
         q_mods = modality(2 * n, dev)
         if cache is not None:
