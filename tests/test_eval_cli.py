@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from qantara.cli import main as cli
 from qantara.train.loop import train
 
@@ -30,6 +32,8 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
             "candidates=16",
             "elites=4",
             "iterations=2",
+            "--latency-episodes",
+            "2",
         ]
     )
     assert rc == 0
@@ -38,8 +42,20 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
     assert set(doc["paradigms"]) == {"cem", "bc", "video_inverse"}
     for r in doc["paradigms"].values():
         assert 0 <= r["success_rate"] <= 100 and r["episodes"] == 3
-        assert 0 <= r["started_solved"] <= 3 and r["ms_per_step"] > 0
-    assert doc["latency_ratio_cem_over_bc"] > 0
+        assert 0 <= r["started_solved"] <= 3
+        assert r["latency_ms_per_step"] > 0 and r["throughput_ms_per_step"] > 0
+        assert len(r["latency_ms_per_step_episodes"]) == 2
+        unsolved = [e for e in r["per_episode"] if not e["started_solved"]]
+        if unsolved:
+            won = sum(e["first_success_step"] is not None for e in unsolved)
+            assert r["success_rate_unsolved_start"] == pytest.approx(100.0 * won / len(unsolved))
+        for e in r["per_episode"]:
+            assert set(e) >= {"start_row", "first_success_step", "env_steps", "policy_seconds"}
+            assert 0 <= e["env_steps"] <= 50
+    cem, bc = doc["paradigms"]["cem"], doc["paradigms"]["bc"]
+    ratio = cem["latency_ms_per_step"] / bc["latency_ms_per_step"]
+    assert doc["latency_ratio_cem_over_bc"] == ratio
+    assert doc["plan"]["iterations"] == 2
     assert (tmp_path / "ep.gif").stat().st_size > 0 and out.with_suffix(".md").exists()
 
 

@@ -142,7 +142,7 @@ def test_cached_and_full_cem_give_the_same_plan_and_elites():
         pol = Policy(model, cfg, _norm(2), "cem", cached=cached)
         pol.reset(3, seed=4)
         pol.act(px, goal)
-        plans.append(pol.last_tokens)
+        plans.append(pol.executed)
     torch.testing.assert_close(plans[0], plans[1], atol=1e-5, rtol=0)
 
 

@@ -104,7 +104,7 @@ def test_eval_plan_overrides_are_typed_and_checked():
     }
     with pytest.raises(ValueError, match="key=value"):
         parse_plan(["candidatez=100"])
-    with pytest.raises(ValueError, match="not a int"):
+    with pytest.raises(ValueError, match="cannot read .many. as int"):
         parse_plan(["candidates=many"])
 
 

@@ -1,9 +1,10 @@
 import torch
 
 from qantara.config import ObjectiveConfig
+from qantara.model.interpolants import bridge_interpolate
 from qantara.model.layout import CLEAN, SOURCE
 from qantara.train.modes import clean_prefix_mask, sample_mode_taus, tau_chain
-from qantara.train.objective import bridge_interpolate, predictor_loss
+from qantara.train.objective import predictor_loss
 
 
 def g(seed=0):

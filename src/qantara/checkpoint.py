@@ -97,18 +97,25 @@ def save(
     return final
 
 
-def load(path: str | os.PathLike, map_location: str = "cpu"):
-    """-> (WorldModel in eval mode, Config, Normaliser, doc dict)."""
-    from .model.world_model import WorldModel
-
+def read_doc(path: str | os.PathLike) -> dict:
+    """The checkpoint's config.json (config as saved, unresolved), with its folder added."""
     folder = resolve(path)
     try:
         doc = json.loads((folder / "config.json").read_text())
-        cfg = Config.from_json(doc["config"])
-        norm = Normaliser.from_json(doc["normaliser"])
-    except (KeyError, json.JSONDecodeError, TypeError) as e:
+    except json.JSONDecodeError as e:
         raise CheckpointError(f"{folder / 'config.json'}: malformed ({e})") from None
-    model = WorldModel(cfg)
+    missing = [
+        k for k in ("config", "normaliser", "step") if not isinstance(doc, dict) or k not in doc
+    ]
+    if missing:
+        raise CheckpointError(f"{folder / 'config.json'}: malformed (no {', '.join(missing)})")
+    doc["folder"] = str(folder)
+    return doc
+
+
+def load_weights(path: str | os.PathLike, model: torch.nn.Module, map_location="cpu") -> None:
+    """Load model.safetensors into `model`; every tensor must match by name."""
+    folder = resolve(path)
     state = load_file(folder / "model.safetensors", device=map_location)
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
@@ -116,8 +123,26 @@ def load(path: str | os.PathLike, map_location: str = "cpu"):
             f"{folder}: weights do not match the config (missing {missing[:3]}, "
             f"unexpected {unexpected[:3]})"
         )
+
+
+def load(path: str | os.PathLike, map_location: str = "cpu"):
+    """-> (WorldModel in eval mode, Config, Normaliser, doc dict).
+
+    Plan values left unset (None) take the defaults of the env the model was trained on.
+    """
+    from .model.world_model import WorldModel
+
+    doc = read_doc(path)
+    try:
+        cfg = Config.from_json(doc["config"])
+        norm = Normaliser.from_json(doc["normaliser"])
+    except (KeyError, TypeError) as e:
+        raise CheckpointError(f"{doc['folder']}/config.json: malformed ({e})") from None
+    env = doc.get("meta", {}).get("dataset_attrs", {}).get("env")
+    cfg.plan = cfg.plan.resolved(env)  # per-env inference defaults (config.ENV_PLAN_DEFAULTS)
+    model = WorldModel(cfg)
+    load_weights(doc["folder"], model, map_location)
     model.eval()
-    doc["folder"] = str(folder)
     return model, cfg, norm, doc
 
 

@@ -49,10 +49,21 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from .config import apply_overrides, preset
+    from . import checkpoint
+    from .config import Config, apply_overrides, preset
     from .train.loop import train
 
-    cfg = preset(args.preset)
+    resuming = args.resume and (Path(args.out) / "latest").exists()
+    if resuming:
+        # the checkpoint's config is the run's; values given here are checked against it
+        saved = checkpoint.read_doc(args.out)["config"]
+        cfg = Config.from_json(saved)
+        if args.preset is not None and args.preset != cfg.preset:
+            raise ValueError(
+                f"--resume: {args.out} was trained with --preset {cfg.preset}, not {args.preset}"
+            )
+    else:
+        cfg = preset(args.preset or "cpu")
     overrides = list(args.overrides)
     if args.steps is not None:
         overrides.append(f"train.steps={args.steps}")
@@ -61,7 +72,9 @@ def cmd_train(args) -> int:
     if args.seed is not None:
         overrides.append(f"train.seed={args.seed}")
     cfg = apply_overrides(cfg, overrides)
-    summary = train(args.data, cfg, args.out, resume=args.resume)
+    summary = train(
+        args.data, cfg, args.out, resume=args.resume, allow_config_change=args.allow_config_change
+    )
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -94,12 +107,19 @@ def main(argv: list[str] | None = None) -> int:
 
     t = sub.add_parser("train", help="train a world model on one dataset")
     t.add_argument("--data", required=True)
-    t.add_argument("--preset", choices=["cpu", "paper"], default="cpu")
+    t.add_argument("--preset", choices=["cpu", "paper"], help="default: cpu (or the resumed run's)")
     t.add_argument("--steps", type=int)
     t.add_argument("--epochs", type=float)
     t.add_argument("--out", required=True)
     t.add_argument("--seed", type=int)
-    t.add_argument("--resume", action="store_true")
+    t.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoint, under its config"
+    )
+    t.add_argument(
+        "--allow-config-change",
+        action="store_true",
+        help="with --resume: continue with values that differ from the checkpoint's",
+    )
     t.add_argument("overrides", nargs="*", help="section.key=value, e.g. objective.gamma=0.5")
     t.set_defaults(fn=cmd_train)
 

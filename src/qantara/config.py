@@ -45,6 +45,16 @@ class TrainConfig:
     seed: int = 11
 
 
+# Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
+# Push-T, 10 elsewhere). A PlanConfig value left at None takes the entry of the environment
+# whose data the checkpoint was trained on; a value set explicitly always wins.
+ENV_PLAN_DEFAULTS: dict[str, dict] = {
+    "pusht": {"iterations": 30},
+    "pusht-fixed": {"iterations": 30},
+}
+PLAN_FALLBACK = {"iterations": 10}  # any other environment, or none known
+
+
 @dataclass
 class PlanConfig:
     """Inference defaults (SPEC section 3)."""
@@ -52,13 +62,54 @@ class PlanConfig:
     horizon: int = 5  # action tokens per plan
     candidates: int = 300
     elites: int = 30
-    iterations: int = 10
+    iterations: int | None = None  # None: the env's default (ENV_PLAN_DEFAULTS), else 10
     init_std: float = 1.0
     state_steps: int = 4  # K of the forward rollout
     action_steps: int = 2  # K Euler steps of BC / video-inverse
     history: int = 3  # clean latents kept in the rollout window
     max_rows: int = 32768  # cap on predictor rows per call (memory)
     precision: str = "auto"  # predictor at inference: auto (bf16 on CUDA / AMX CPUs) | fp32 | bf16
+
+    def resolved(self, env: str | None) -> PlanConfig:
+        """Every None filled from the env's defaults (or the fallback); self if none is."""
+        table = {**PLAN_FALLBACK, **ENV_PLAN_DEFAULTS.get(env or "", {})}
+        fill = {k: v for k, v in table.items() if getattr(self, k) is None}
+        return dataclasses.replace(self, **fill) if fill else self
+
+    def validate(self, num_frames: int) -> None:
+        """Every value in range, by name; `history` must fit the training window."""
+        for name, kind in (
+            ("horizon", int),
+            ("candidates", int),
+            ("elites", int),
+            ("iterations", int),
+            ("state_steps", int),
+            ("action_steps", int),
+            ("history", int),
+            ("max_rows", int),
+        ):
+            v = getattr(self, name)
+            if v is None and name == "iterations":
+                continue
+            if not isinstance(v, kind) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"plan.{name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.init_std, int | float) or not self.init_std > 0:
+            raise ValueError(f"plan.init_std must be a number > 0, got {self.init_std!r}")
+        if self.elites > self.candidates:
+            raise ValueError(
+                f"plan.elites ({self.elites}) must not exceed plan.candidates ({self.candidates})"
+            )
+        if self.elites < 2:
+            raise ValueError(f"plan.elites must be >= 2 to refit a std, got {self.elites}")
+        if self.history > num_frames - 1:
+            raise ValueError(
+                f"plan.history ({self.history}) must be within the training window: at most "
+                f"num_frames - 1 = {num_frames - 1} clean latents before the target block"
+            )
+        if self.precision not in ("auto", "fp32", "bf16"):
+            raise ValueError(
+                f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.precision!r}"
+            )
 
 
 @dataclass
@@ -95,20 +146,22 @@ class Config:
             ("num_frames", self.num_frames),
             ("frameskip", self.frameskip),
             ("train.batch_size", self.train.batch_size),
-            ("plan.elites", self.plan.elites),
         ]:
             if v < 1:
                 raise ValueError(f"{name} must be >= 1, got {v}")
-        if self.plan.max_rows < 1:
-            raise ValueError(f"plan.max_rows must be >= 1, got {self.plan.max_rows}")
-        if self.plan.precision not in ("auto", "fp32", "bf16"):
+        if self.num_frames < 2:
             raise ValueError(
-                f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.plan.precision!r}"
+                f"num_frames must be >= 2 (a context and a target), got {self.num_frames}"
             )
-        if self.plan.elites > self.plan.candidates:
-            raise ValueError("plan.elites must not exceed plan.candidates")
+        self.plan.validate(self.num_frames)
         if not 0 <= self.predictor.dropout < 1 or self.objective.gamma < 0:
             raise ValueError("predictor.dropout must be in [0, 1) and objective.gamma >= 0")
+        if not self.objective.bridge and self.predictor.residual_head:
+            raise ValueError(
+                "objective.bridge=false needs predictor.residual_head=false: without the bridge "
+                "the state source is noise, so there is no z_t for the head's residual to anchor "
+                "on (the paper's bridge-off ablation has both off)"
+            )
         return self
 
     def with_action_dim(self, raw_action_dim: int) -> Config:
@@ -122,6 +175,18 @@ class Config:
     @classmethod
     def from_json(cls, d: dict) -> Config:
         return _build(cls, d).validate()
+
+
+def config_differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, object, object]]:
+    """(key, value in a, value in b) for every leaf where two config JSON dicts differ."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += config_differences(va, vb, f"{prefix}{k}.")
+        elif json.loads(json.dumps(va)) != json.loads(json.dumps(vb)):
+            out.append((f"{prefix}{k}", va, vb))
+    return out
 
 
 def _build(cls, d: dict):
@@ -199,4 +264,5 @@ def _parse(raw: str, t, item: str):
             return t(raw)
         return json.loads(raw)
     except ValueError:
-        raise ValueError(f"override {item!r}: cannot read {raw!r} as {t}") from None
+        name = getattr(t, "__name__", str(t))
+        raise ValueError(f"override {item!r}: cannot read {raw!r} as {name}") from None

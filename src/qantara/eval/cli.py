@@ -2,24 +2,20 @@
 
 from __future__ import annotations
 
-import dataclasses
+import typing
 
 
 def parse_plan(items: list[str]) -> dict:
-    """`key=value` overrides of PlanConfig, typed by its fields."""
-    from ..config import PlanConfig
+    """`key=value` overrides of PlanConfig, typed by its fields (the train overrides' parser)."""
+    from ..config import PlanConfig, _parse
 
-    types = {f.name: f.type for f in dataclasses.fields(PlanConfig)}
+    types = typing.get_type_hints(PlanConfig)
     out = {}
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or key not in types:
             raise ValueError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
-        kind = {"float": float, "int": int, "str": str}.get(str(types[key])) or types[key]
-        try:
-            out[key] = kind(raw)
-        except ValueError:
-            raise ValueError(f"--plan {item!r}: {raw!r} is not a {kind.__name__}") from None
+        out[key] = _parse(raw, types[key], f"--plan {item}")
     return out
 
 
@@ -44,6 +40,7 @@ def cmd_eval(args) -> int:
         cached=not args.full_recompute,
         gif=args.gif,
         plan_overrides=plan,
+        latency_episodes=args.latency_episodes,
     )
     res["command"] = args.command_line
     res["wall_seconds_total"] = time.perf_counter() - t0  # load, every paradigm, GIF
@@ -71,6 +68,12 @@ def add_commands(sub) -> None:
     e.add_argument("--eval-seeds", type=int, default=1, help="seeds seed .. seed+n-1")
     e.add_argument("--out", help="JSON result (a Markdown table is written beside it)")
     e.add_argument("--gif", help="GIF of a few episodes, observation beside goal")
+    e.add_argument(
+        "--latency-episodes",
+        type=int,
+        default=5,
+        help="batch-1 episodes timed per paradigm after one warm-up (0: skip the latency run)",
+    )
     e.add_argument("--full-recompute", action="store_true", help="reference rollout, no cache")
     e.add_argument("--plan", nargs="*", default=[], help="plan.key=value, e.g. candidates=100")
     e.add_argument(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -11,7 +12,7 @@ import numpy as np
 
 from .. import checkpoint, envs
 from ..infer.policy import PARADIGMS, Policy
-from .protocol import load_eval_data, run_episodes
+from .protocol import load_eval_data, measure_latency, run_episodes
 
 
 def evaluate(
@@ -26,8 +27,15 @@ def evaluate(
     gif: str | None = None,
     plan_overrides: dict | None = None,
     device: str = "cpu",
+    latency_episodes: int = 5,
 ) -> dict:
-    """Success rate, starts already solved and latency per paradigm, over eval seeds."""
+    """Success rates, starts already solved, latency and throughput per paradigm.
+
+    success_rate counts every episode; success_rate_unsolved_start only those that did
+    not start inside the success region. latency_ms_per_step is the paper's figure (batch
+    1, its own short run, median over `latency_episodes` after a warm-up episode);
+    throughput_ms_per_step is the lockstep evaluation's policy time per episode step.
+    """
     model, cfg, norm, doc = checkpoint.load(ckpt, map_location=device)
     for k, v in (plan_overrides or {}).items():
         setattr(cfg.plan, k, v)
@@ -37,6 +45,7 @@ def evaluate(
         "data": str(data_path),
         "episodes_per_seed": episodes,
         "eval_seeds": list(seeds),
+        "plan": dataclasses.asdict(cfg.plan),
         "paradigms": {},
     }
     for name in paradigms:
@@ -45,7 +54,8 @@ def evaluate(
     gif_frames = {}
     for name in paradigms:
         t_start = time.perf_counter()
-        per_seed, started, ms, first = [], [], [], []
+        per_seed, per_seed_unsolved, started, ms, records = [], [], [], [], []
+        latency = {}
         for seed in seeds:
             data = load_eval_data(data_path, starts_seed=seed, episodes=episodes)
             env = env_name or data["env"]
@@ -71,31 +81,65 @@ def evaluate(
                 record=3 if gif and seed == seeds[0] else 0,
                 desc=f"{name} seed {seed}",
             )
+            unsolved = ~r["started_solved"]
             per_seed.append(100.0 * r["success"].mean())
+            per_seed_unsolved.append(
+                100.0 * r["success"][unsolved].mean() if unsolved.any() else None
+            )
             started.append(int(r["started_solved"].sum()))
             ms.append(r["ms_per_step"])
-            first.append(r["first_success"])
+            records += episode_records(seed, data["starts"], r)
             if r["frames"]:
                 gif_frames[name] = r["frames"]
+            if latency_episodes and seed == seeds[0]:
+                n = latency_episodes + 1
+                lat_data = load_eval_data(data_path, starts_seed=seed, episodes=n)
+                latency = measure_latency(env, policy, lat_data, latency_episodes, 1, seed=seed)
+        unsolved_rates = [x for x in per_seed_unsolved if x is not None]
         out["paradigms"][name] = {
             "success_rate": float(np.mean(per_seed)),
             "success_rate_std": float(np.std(per_seed)),
             "success_rate_per_seed": per_seed,
+            "success_rate_unsolved_start": (
+                float(np.mean(unsolved_rates)) if unsolved_rates else None
+            ),
+            "success_rate_unsolved_start_per_seed": per_seed_unsolved,
             "episodes": episodes * len(seeds),
             "started_solved": int(sum(started)),
-            "ms_per_step": float(np.mean(ms)),
+            "latency_ms_per_step": latency.get("latency_ms_per_step"),
+            **{k: v for k, v in latency.items() if k != "latency_ms_per_step"},
+            "throughput_ms_per_step": float(np.mean(ms)),
             "wall_seconds": time.perf_counter() - t_start,
             "predictor_precision": precision,
             "rollout": path,
+            "per_episode": records,
         }
-    if len(paradigms) > 1 and "cem" in paradigms and "bc" in paradigms:
+    p = out["paradigms"]
+    if "cem" in p and "bc" in p and p["bc"]["latency_ms_per_step"]:
         out["latency_ratio_cem_over_bc"] = (
-            out["paradigms"]["cem"]["ms_per_step"] / out["paradigms"]["bc"]["ms_per_step"]
+            p["cem"]["latency_ms_per_step"] / p["bc"]["latency_ms_per_step"]
         )
     if gif and gif_frames:
         write_gif(gif, gif_frames)
         out["gif"] = gif
     return out
+
+
+def episode_records(seed: int, starts, r: dict) -> list[dict]:
+    """One record per episode: where it started, when (if ever) it succeeded, its cost."""
+    return [
+        {
+            "seed": seed,
+            "start_row": int(starts.rows[i]),
+            "episode": int(starts.episode[i]),
+            "start_step": int(starts.step[i]),
+            "started_solved": bool(r["started_solved"][i]),
+            "first_success_step": int(r["first_success"][i]) if r["success"][i] else None,
+            "env_steps": int(r["episode_steps"][i]),
+            "policy_seconds": float(r["episode_seconds"][i]),
+        }
+        for i in range(len(starts.rows))
+    ]
 
 
 def write_gif(
@@ -123,18 +167,27 @@ def write_gif(
 
 
 def markdown_table(result: dict) -> str:
+    def pct(x):
+        return "-" if x is None else f"{x:.1f}"
+
+    def ms(x):
+        return "-" if x is None else f"{x:.2f}"
+
     lines = [
-        "| paradigm | SR (%) | std over seeds | episodes | started solved | ms / env step |",
-        "|---|---|---|---|---|---|",
+        "| paradigm | SR (%) | SR, unsolved starts (%) | std over seeds | episodes | "
+        "started solved | latency ms / env step (batch 1) | throughput ms / env step (lockstep) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in result["paradigms"].items():
         lines.append(
-            f"| {name} | {r['success_rate']:.1f} | {r['success_rate_std']:.1f} | "
-            f"{r['episodes']} | {r['started_solved']} | {r['ms_per_step']:.2f} |"
+            f"| {name} | {pct(r['success_rate'])} | {pct(r['success_rate_unsolved_start'])} | "
+            f"{r['success_rate_std']:.1f} | {r['episodes']} | {r['started_solved']} | "
+            f"{ms(r['latency_ms_per_step'])} | {ms(r['throughput_ms_per_step'])} |"
         )
     if "latency_ratio_cem_over_bc" in result:
         lines.append(
-            f"\nLatency ratio CEM / BC per env step: {result['latency_ratio_cem_over_bc']:.1f}x"
+            f"\nLatency ratio CEM / BC per env step (batch 1): "
+            f"{result['latency_ratio_cem_over_bc']:.1f}x"
         )
     return "\n".join(lines)
 

@@ -102,6 +102,8 @@ def run_episodes(
     goal = data["goal_pixels"]
     frames = [[] for _ in range(min(record, n))]
     policy_seconds, active_steps, locksteps = 0.0, 0, 0
+    episode_seconds = np.zeros(n)  # each call's time shared by the episodes it served
+    episode_steps = np.zeros(n, np.int64)
     for t in tqdm(range(budget), desc=desc, disable=not progress, leave=False):
         if success.all():
             break
@@ -112,9 +114,12 @@ def run_episodes(
         active = ~success
         t0 = time.perf_counter()
         actions = policy.act(px, goal, active=active)
-        policy_seconds += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        policy_seconds += dt
         active_steps += int(active.sum())
         locksteps += 1
+        episode_seconds[active] += dt / active.sum()
+        episode_steps[active] += 1
         for i in np.flatnonzero(active):
             o, _, _, _, info = env_list[i].step(actions[i])
             obs[i] = o["pixels"]
@@ -124,10 +129,59 @@ def run_episodes(
         "success": success,
         "started_solved": started,
         "first_success": first_success,
-        # one episode's env step, amortised over the lockstep batch (unsolved episodes)
+        # throughput: one episode's env step, amortised over the lockstep batch (unsolved
+        # episodes); the paper's latency is measured apart, one episode at a time
         "ms_per_step": 1000.0 * policy_seconds / max(active_steps, 1),
         "ms_per_lockstep": 1000.0 * policy_seconds / max(locksteps, 1),
         "policy_seconds": policy_seconds,
         "env_steps": active_steps,
+        "episode_seconds": episode_seconds,
+        "episode_steps": episode_steps,
         "frames": frames,
+    }
+
+
+def measure_latency(
+    env_name: str,
+    policy,
+    data: dict,
+    episodes: int = 5,
+    warmup: int = 1,
+    steps: int = 25,
+    seed: int = 0,
+) -> dict:
+    """The paper's latency: policy wall clock per env step, one episode at a time (batch 1).
+
+    Each episode runs `steps` env steps whatever happens (25 = one CEM plan of 5 tokens x
+    frameskip 5, or five BC / video-inverse calls), so every call is amortised over the
+    steps it serves. The first `warmup` episodes are discarded; returns the median.
+    """
+    n = warmup + episodes
+    if len(data["start_state"]) < n:
+        raise ValueError(
+            f"latency needs {n} evaluation starts, the data gave {len(data['start_state'])}"
+        )
+    per_episode = []
+    env = envs.make(env_name, image_size=data["image_size"])
+    for i in range(n):
+        env.reset(seed=seed * 100_003 + i)
+        env.set_state(data["start_state"][i])
+        env.set_goal_state(data["goal_state"][i])
+        obs, goal = env.render(), data["goal_pixels"][i : i + 1]
+        policy.reset(1, seed=seed + i)
+        seconds = 0.0
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            action = policy.act(obs[None], goal)
+            seconds += time.perf_counter() - t0
+            o, *_ = env.step(action[0])
+            obs = o["pixels"]
+        per_episode.append(1000.0 * seconds / steps)
+    timed = per_episode[warmup:]
+    return {
+        "latency_ms_per_step": float(np.median(timed)),
+        "latency_ms_per_step_episodes": timed,
+        "latency_episodes": episodes,
+        "latency_warmup_episodes": warmup,
+        "latency_steps_per_episode": steps,
     }

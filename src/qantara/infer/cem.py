@@ -24,7 +24,8 @@ def cem(
     """Minimise cost over (horizon, dim) sequences; returns (mean (E, H, A), best cost (E,)).
 
     cost: (E, N, H, A) -> (E, N). Candidate 0 of every iteration is the current
-    mean; mean and std are refit on the elites; the plan is the final mean.
+    mean; mean and std (unbiased, n - 1) are refit on the
+    elites; the plan is the final mean.
     sample(shape, generator), optional: draws the standard-normal candidate noise.
     """
     mean = (
@@ -43,6 +44,6 @@ def cem(
         c = cost(cand)
         top = c.topk(elites, dim=1, largest=False)
         elite = torch.gather(cand, 1, top.indices[..., None, None].expand(-1, -1, horizon, dim))
-        mean, std = elite.mean(1), elite.std(1, unbiased=False)
+        mean, std = elite.mean(1), elite.std(1)  # unbiased (n - 1), as the release
         best = top.values[:, 0]
     return mean, best

@@ -35,7 +35,6 @@ class Paradigm:
 
     name = ""
     needs_goal = False
-    context_frames = 1
     # whether the context cache saves work: CEM reuses it across K steps, the horizon
     # and every candidate; BC re-reads a 2-frame context twice (equal token work, plus
     # a call), video-inverse three times (10 vs 12 token passes): measured slower
@@ -45,8 +44,15 @@ class Paradigm:
     large_calls = True
 
     def __init__(self, model: WorldModel, plan: PlanConfig, cached: bool, predictor=None):
-        self.model, self.plan, self.cached = model, plan, cached
+        self.model, self.plan, self.cached = model, plan.resolved(None), cached
         self.predictor = model.predictor if predictor is None else predictor  # maybe a bf16 copy
+        self.bridge = model.cfg.objective.bridge  # off: tau_z = 0 state slots are noise
+        self.gamma = model.cfg.objective.gamma
+
+    @property
+    def context_frames(self) -> int:
+        """Clean latents in the window: the current one and the executed past."""
+        return 1
 
     def tokens(self, z, a, z_goal, g: torch.Generator, active=None) -> torch.Tensor:
         E = z.shape[0]
@@ -75,11 +81,16 @@ class Paradigm:
         """N(0, I) of shape (E, *shape) drawn for every episode, the given rows kept."""
         return torch.randn(E, *shape, generator=g)[rows.cpu()].to(rows.device)
 
+    def state_source_noise(self, g, E: int, rows, *shape) -> torch.Tensor | None:
+        """The Gaussian tau_z = 0 state sources when the bridge is off (None with it)."""
+        return None if self.bridge else self.noise(g, E, rows, *shape)
+
 
 class CEMPlanning(Paradigm):
+    """Plans from the current frame alone (SPEC section 3): a window of one latent."""
+
     name = "cem"
     needs_goal = True
-    context_frames = 1
 
     @property
     def tokens_per_call(self) -> int:
@@ -98,11 +109,12 @@ class CEMPlanning(Paradigm):
         on_cpu = z.device.type == "cpu"
         rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows
         per_call = max(1, rows_per_call // N)  # episodes per predictor call
-        xi_all = None  # this iteration's rollout noise, drawn with its candidates
+        xi_all = src_all = None  # this iteration's rollout noise, drawn with its candidates
 
-        def sample(_shape, generator):  # per iteration: xi, then the candidate noise
-            nonlocal xi_all
+        def sample(_shape, generator):  # per iteration: xi, (sources), then the candidates
+            nonlocal xi_all, src_all
             xi_all = self.noise(generator, E_all, rows, N, H, max(K - 1, 0), D).to(z)
+            src_all = self.state_source_noise(generator, E_all, rows, N, H, D)
             return self.noise(generator, E_all, rows, N, H, A)
 
         def cost(cand):  # (E, N, H, A) -> (E, N)
@@ -111,17 +123,22 @@ class CEMPlanning(Paradigm):
                 e1 = min(E, e0 + per_call)
                 idx = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
                 xi = xi_all[e0:e1].reshape(-1, H, max(K - 1, 0), D).permute(1, 2, 0, 3)
+                src = None
+                if src_all is not None:
+                    src = src_all[e0:e1].to(z).reshape(-1, H, D).transpose(0, 1)
                 z_h = rollout(
                     pred,
                     z[idx],
                     a[idx],
                     cand[e0:e1].reshape(-1, H, A),
                     K,
-                    self.model.cfg.objective.gamma,
+                    self.gamma,
                     p.history,
                     cached=self.cached,
                     cache=cache and index_cache(cache, idx),
                     xi=xi,
+                    bridge=self.bridge,
+                    source=src,
                 )
                 out.append((z_h - z_goal[idx]).pow(2).sum(-1).view(e1 - e0, N))
             return torch.cat(out)
@@ -132,34 +149,54 @@ class CEMPlanning(Paradigm):
         return mean
 
 
-class BehaviourCloning(Paradigm):
+class GoalBlind(Paradigm):
+    """BC and video-inverse: one action chunk per call from the training window's context,
+    the current latent and the `plan.history - 1` before it with the executed actions
+    between them (3 clean latents + the target = T = 4 blocks at the defaults)."""
+
+    cache_pays = False
+    large_calls = False
+
+    @property
+    def context_frames(self) -> int:
+        return self.plan.history
+
+
+class BehaviourCloning(GoalBlind):
     name = "bc"
-    context_frames = 2
-    cache_pays = False
-    large_calls = False
 
     def _tokens(self, z, a, z_goal, g, rows):
-        noise = self.noise(g, z.shape[0], rows, self.predictor.cfg.action_dim).to(z)
+        E, A, D = z.shape[0], self.predictor.cfg.action_dim, z.shape[-1]
+        noise = self.noise(g, E, rows, A).to(z)
+        source = self.state_source_noise(g, E, rows, D)
         ctx = self.context(z[rows], a[rows])
-        return bc_actions(self.predictor, ctx, self.plan.action_steps, noise)[:, None]
+        acts = bc_actions(
+            self.predictor,
+            ctx,
+            self.plan.action_steps,
+            noise,
+            self.bridge,
+            None if source is None else source.to(z),
+        )
+        return acts[:, None]
 
 
-class VideoInverse(Paradigm):
+class VideoInverse(GoalBlind):
     name = "video_inverse"
-    context_frames = 2
-    cache_pays = False
-    large_calls = False
 
     def _tokens(self, z, a, z_goal, g, rows):
-        A = self.predictor.cfg.action_dim
-        noise = self.noise(g, z.shape[0], rows, A).to(z)
-        video_noise = self.noise(g, z.shape[0], rows, A).to(z)
+        E, A, D = z.shape[0], self.predictor.cfg.action_dim, z.shape[-1]
+        noise = self.noise(g, E, rows, A).to(z)
+        video_noise = self.noise(g, E, rows, A).to(z)
+        source = self.state_source_noise(g, E, rows, D)
         acts, _ = video_inverse_actions(
             self.predictor,
             self.context(z[rows], a[rows]),
             self.plan.action_steps,
             noise,
             video_noise,
+            self.bridge,
+            None if source is None else source.to(z),
         )
         return acts[:, None]
 
@@ -211,7 +248,7 @@ class Policy:
             raise ValueError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
         self.model = model.to(device).eval()
         self.cfg, self.norm, self.device = cfg, normaliser, device
-        plan = plan or cfg.plan
+        plan = (plan or cfg.plan).resolved(None)  # a loaded checkpoint's plan is resolved already
         kind = PARADIGMS[paradigm]
         self.dtype = inference_dtype(plan.precision, device, kind.large_calls)
         self.paradigm = kind(
@@ -229,7 +266,7 @@ class Policy:
         self.queue: list[np.ndarray] = []
         self.z_hist: torch.Tensor | None = None
         self.a_hist: torch.Tensor | None = None
-        self.last_tokens: torch.Tensor | None = None
+        self.executed: torch.Tensor | None = None  # normalised tokens of the last chunk
         self.g = torch.Generator().manual_seed(seed)
         self.episodes = episodes
 
@@ -246,7 +283,7 @@ class Policy:
             return
         # the previous call's frame was one action token ago: append (a_executed, z)
         self.z_hist = torch.cat([self.z_hist, z[:, None]], 1)[:, -keep:]
-        self.a_hist = torch.cat([self.a_hist, self.last_tokens[:, -1:]], 1)[:, -(keep - 1) :]
+        self.a_hist = torch.cat([self.a_hist, self.executed[:, -1:]], 1)[:, -(keep - 1) :]
 
     @torch.inference_mode()
     def act(
@@ -265,9 +302,10 @@ class Policy:
             self._update_context(z)
             z_goal = self.encode(goal_pixels) if self.needs_goal else None
             tokens = self.paradigm.tokens(self.z_hist, self.a_hist, z_goal, self.g, active)
-            tokens = tokens.float()
-            self.last_tokens = tokens
-            self.queue = list(self.to_raw(tokens).transpose(1, 0, 2))
+            raw = self.to_raw(tokens.float())
+            # the context holds what the env was given (clipped to its bounds), not the draw
+            self.executed = self.to_tokens(raw)
+            self.queue = list(raw.transpose(1, 0, 2))
         return self.queue.pop(0)
 
     def to_raw(self, tokens: torch.Tensor) -> np.ndarray:
@@ -278,3 +316,11 @@ class Policy:
         if self.low is not None:
             raw = np.clip(raw, self.low, self.high)
         return raw.astype(np.float32)
+
+    def to_tokens(self, raw: np.ndarray) -> torch.Tensor:
+        """Raw actions (E, n*fs, A) -> normalised tokens (E, n, fs*A), the inverse of `to_raw`."""
+        E = raw.shape[0]
+        tok = self.norm.normalise("action", raw).astype(np.float32)
+        return torch.as_tensor(
+            tok.reshape(E, -1, self.cfg.predictor.action_dim), device=self.device
+        )

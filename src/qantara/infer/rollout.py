@@ -12,12 +12,12 @@ equivalents because attention is block-causal.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 
-from ..model.layout import EDGES
+from ..model.interpolants import state_interpolate, state_source
+from ..model.layout import EDGES, SOURCE
 from ..model.predictor import KVCache, Predictor
 
 
@@ -55,7 +55,9 @@ def query_target(
 
     z_hat is anchored on z_t = the last clean latent of the window.
     """
-    dev, dt = z_in.device, z_in.dtype
+    # taus stay float32 whatever the weights' precision: the time embedding scales them
+    # by 1000, and a bf16 tau such as 1/3 would be off by a sizeable phase
+    dev, dt = z_in.device, torch.float32
     z_t = ctx.z[:, -1]
     if ctx.cache is not None:
         ta = torch.full((1, 1), tau_a, device=dev, dtype=dt)  # broadcast over the R rows
@@ -97,18 +99,41 @@ def euler_actions(
     return a
 
 
-def bc_actions(predictor: Predictor, ctx: Context, steps: int, noise: torch.Tensor):
-    """Behaviour cloning along the policy edge: state slot held at its source z_t."""
-    return euler_actions(predictor, ctx, ctx.z[:, -1], EDGES["policy"].tau_z, steps, noise)
+def _source(ctx: Context, bridge: bool, source: torch.Tensor | None) -> torch.Tensor:
+    """The tau_z = 0 state slot of the target block (z_t, or the Gaussian source)."""
+    if not bridge and source is None:
+        raise ValueError("bridge off: the tau_z = 0 state slot needs its Gaussian source noise")
+    return state_source(ctx.z[:, -1], source, bridge)
+
+
+def bc_actions(
+    predictor: Predictor,
+    ctx: Context,
+    steps: int,
+    noise: torch.Tensor,
+    bridge: bool = True,
+    source: torch.Tensor | None = None,
+):
+    """Behaviour cloning along the policy edge: the state slot held at its source
+    (z_t with the bridge; Gaussian noise `source` (R, D) without)."""
+    z_in = _source(ctx, bridge, source)
+    return euler_actions(predictor, ctx, z_in, EDGES["policy"].tau_z, steps, noise)
 
 
 def video_inverse_actions(
-    predictor: Predictor, ctx: Context, steps: int, noise: torch.Tensor, video_noise: torch.Tensor
+    predictor: Predictor,
+    ctx: Context,
+    steps: int,
+    noise: torch.Tensor,
+    video_noise: torch.Tensor,
+    bridge: bool = True,
+    source: torch.Tensor | None = None,
 ):
-    """Video edge (action slot = noise, tau_a = 0) predicts z_hat; the inverse edge
-    (state slot = z_hat at tau_z = 1) then recovers the action. Returns (actions, z_hat)."""
-    z_t = ctx.z[:, -1]
-    _, z_hat = query_target(predictor, ctx, video_noise, z_t, EDGES["video"].tau_a, 0.0)
+    """Video edge (action slot = noise, tau_a = 0; state slot at its tau_z = 0 source)
+    predicts z_hat; the inverse edge (state slot = z_hat at tau_z = 1) then recovers the
+    action. Returns (actions, z_hat)."""
+    z_in = _source(ctx, bridge, source)
+    _, z_hat = query_target(predictor, ctx, video_noise, z_in, EDGES["video"].tau_a, SOURCE)
     a = euler_actions(predictor, ctx, z_hat, EDGES["inverse"].tau_z, steps, noise)
     return a, z_hat
 
@@ -120,19 +145,25 @@ def forward_step(
     steps: int,
     gamma: float,
     xi: torch.Tensor | None,
+    bridge: bool = True,
+    source: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Forward edge: clean action (tau_a = 1), state swept from z_t over a K-step tau grid.
+    """Forward edge: clean action (tau_a = 1), state swept from its source over a K-step
+    tau grid, re-projected onto the training interpolant at every intermediate t'.
 
-    xi (K-1, R, D): the bridge-marginal noise of the intermediate re-projections.
+    With the bridge the source is z_t and xi (K-1, R, D) is the bridge-marginal noise of
+    the re-projections; without it the source is Gaussian noise `source` (R, D) and the
+    re-projection stays on the straight chord from it.
     """
     z_t = ctx.z[:, -1]
-    z_in = z_t
+    z_in = _source(ctx, bridge, source)
     tau_a = EDGES["forward"].tau_a
     for k in range(steps):
         _, x_hat = query_target(predictor, ctx, action, z_in, tau_a, k / steps)
         if k < steps - 1:
             t = (k + 1) / steps
-            z_in = (1 - t) * z_t + t * x_hat + gamma * math.sqrt(t * (1 - t)) * xi[k]
+            eps = xi[k] if bridge else source
+            z_in = state_interpolate(z_t, x_hat, t, gamma, eps, bridge)
     return x_hat
 
 
@@ -154,24 +185,36 @@ def rollout(
     xi: torch.Tensor | None = None,
     cached: bool = True,
     cache: KVCache | None = None,
+    bridge: bool = True,
+    source: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Roll candidate action tokens (R, H, A) forward from a clean window; returns z_H (R, D).
 
     `cache` (optional) is the window's cache, computed once and shared by every
     CEM iteration. Predictions are fed back as clean context with their actions.
+    xi (H, K-1, R, D): bridge noise; source (H, R, D): the Gaussian state sources when
+    the bridge is off. Either is drawn here when not given.
     """
     R, H, _ = actions.shape
-    if xi is None and steps > 1:
-        xi = torch.randn(
-            H, steps - 1, R, z_hist.shape[-1], device=actions.device, dtype=actions.dtype
-        )
+    D, dev, dt = z_hist.shape[-1], actions.device, actions.dtype
+    if xi is None and steps > 1 and bridge:
+        xi = torch.randn(H, steps - 1, R, D, device=dev, dtype=dt)
+    if source is None and not bridge:
+        source = torch.randn(H, R, D, device=dev, dtype=dt)
     z, a = z_hist, a_hist
     if cached and cache is None:
         cache = build_cache(predictor, z, a)
     for i in range(H):
         ctx = Context(z, a, cache if cached else None)
         z_next = forward_step(
-            predictor, ctx, actions[:, i], steps, gamma, xi[i] if xi is not None else None
+            predictor,
+            ctx,
+            actions[:, i],
+            steps,
+            gamma,
+            xi[i] if xi is not None else None,
+            bridge,
+            source[i] if source is not None else None,
         )
         if i == H - 1:
             return z_next

@@ -14,34 +14,66 @@ def rms_norm(x: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
     return F.rms_norm(x, (x.shape[-1],), eps=eps)
 
 
-class RotaryEmbedding(nn.Module):
+class Float32Tables(nn.Module):
+    """A module whose frequency tables stay float32 under `.to(dtype)`.
+
+    A bf16 copy of the predictor would otherwise round its sinusoid and RoPE
+    frequencies to 8 bits of mantissa: phase errors of radians at tau x 1000.
+    """
+
+    def _apply(self, fn, recurse=True):
+        super()._apply(fn, recurse)
+        for name, table in self.float32_tables().items():
+            setattr(self, name, table.to(getattr(self, name).device))
+        return self
+
+    def float32_tables(self) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+
+class RotaryEmbedding(Float32Tables):
     """RoPE over the head dimension, indexed by integer block positions (base 1e4)."""
 
     def __init__(self, head_dim: int, base: float = 1e4):
         super().__init__()
-        inv = base ** (-torch.arange(0, head_dim, 2, dtype=torch.float32) / head_dim)
-        self.register_buffer("inv_freq", inv, persistent=False)
+        self.head_dim, self.base = head_dim, base
+        self.register_buffer("inv_freq", self.float32_tables()["inv_freq"], persistent=False)
+
+    def float32_tables(self) -> dict[str, torch.Tensor]:
+        d = self.head_dim
+        return {"inv_freq": self.base ** (-torch.arange(0, d, 2, dtype=torch.float32) / d)}
+
+    def angles(self, pos: torch.Tensor) -> torch.Tensor:
+        """pos (N,) block indices -> rotation angles (N, Dh/2), float32."""
+        return pos.to(torch.float32)[:, None] * self.inv_freq
 
     def forward(self, pos: torch.Tensor) -> torch.Tensor:
         """pos (N,) block indices -> unit complex rotations (N, Dh/2), once per forward."""
-        ang = pos.to(torch.float32)[:, None] * self.inv_freq
+        ang = self.angles(pos)
         return torch.polar(torch.ones_like(ang), ang)
 
 
-class TimeEmbedding(nn.Module):
+class TimeEmbedding(Float32Tables):
     """tau * 1000 -> [cos, sin] of 128 frequencies -> Linear -> SiLU -> Linear."""
 
     def __init__(self, width: int, freq_dim: int = 256, max_period: float = 1e4):
         super().__init__()
-        half = freq_dim // 2
-        freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32) / half)
-        self.register_buffer("freqs", freqs, persistent=False)
+        self.half, self.max_period = freq_dim // 2, max_period
+        self.register_buffer("freqs", self.float32_tables()["freqs"], persistent=False)
         self.mlp = nn.Sequential(nn.Linear(freq_dim, width), nn.SiLU(), nn.Linear(width, width))
 
-    def forward(self, tau: torch.Tensor) -> torch.Tensor:
+    def float32_tables(self) -> dict[str, torch.Tensor]:
+        i = torch.arange(self.half, dtype=torch.float32)
+        return {"freqs": torch.exp(-math.log(self.max_period) * i / self.half)}
+
+    def sinusoid(self, tau: torch.Tensor) -> torch.Tensor:
+        """tau (...) -> [cos, sin] features (..., freq_dim), computed in float32."""
         ang = (tau.float() * 1000.0)[..., None] * self.freqs
-        feats = torch.cat([ang.cos(), ang.sin()], dim=-1)
-        return self.mlp(feats.to(self.mlp[0].weight.dtype))  # bf16 weights: bf16 features
+        return torch.cat([ang.cos(), ang.sin()], dim=-1)
+
+    def forward(self, tau: torch.Tensor) -> torch.Tensor:
+        # bf16 weights: the float32 features are rounded once, after the phase is exact
+        return self.mlp(self.sinusoid(tau).to(self.mlp[0].weight.dtype))
 
 
 def mlp_bn_head(width: int, hidden: int, out: int, zero_last: bool) -> nn.Sequential:

@@ -19,7 +19,7 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from .. import checkpoint
-from ..config import Config
+from ..config import Config, config_differences
 from ..data.clips import ClipDataset
 from ..model.layers import aux_group
 from ..model.world_model import WorldModel
@@ -28,6 +28,49 @@ from .objective import decoder_loss, predictor_loss, sigreg_loss
 
 class TrainingDiverged(RuntimeError):
     pass
+
+
+class ResumeConfigMismatch(ValueError):
+    """--resume with a config that is not the checkpoint's."""
+
+
+def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
+    """The checkpoint's config is the run's config; a differing value is an error naming the key
+    (or, with allow_change, the given config wins and is saved from then on)."""
+    diff = config_differences(saved, cfg.to_json())
+    if not diff:
+        return Config.from_json(saved)
+    if allow_change:
+        return cfg
+    listed = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, a, b in diff[:8])
+    raise ResumeConfigMismatch(
+        f"--resume: {out_dir} was trained with another config ({listed}); resume with the "
+        f"same values, or pass --allow-config-change to continue with the new ones"
+    )
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Keep the logged rows up to the resumed step, so a resumed run logs no row twice."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = rows[:1] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        csv.writer(f).writerows(keep)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _all_ranks_agree(ok: bool, world: int) -> bool:
+    """True only if every rank says ok, so that all ranks stop together."""
+    if world == 1:
+        return ok
+    flag = torch.tensor([0.0 if ok else 1.0])
+    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+    return flag.item() == 0.0
 
 
 def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
@@ -150,8 +193,12 @@ def train(
     progress: bool = True,
     stop_after: int | None = None,
     device: str | None = None,
+    allow_config_change: bool = False,
 ) -> dict:
     """Train on one dataset file; returns a summary. `stop_after` ends early (tests, demos).
+
+    With `resume`, the run continues from its last checkpoint under that checkpoint's
+    config; a `cfg` that differs is refused unless `allow_config_change`.
 
     Under `torchrun --nproc_per_node N` (WORLD_SIZE > 1) it joins the process
     group (NCCL on GPU, gloo on CPU); each rank takes its slice of the global batch.
@@ -172,15 +219,19 @@ def train(
         )
     if tc.batch_size % world:
         raise ValueError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
+    out_dir = Path(out_dir)
+    doc = None
+    if resume and (out_dir / "latest").exists():
+        doc = checkpoint.read_doc(out_dir)
+        cfg = _check_resume_config(doc["config"], cfg, out_dir, allow_config_change)
+        tc = cfg.train
     total = tc.steps or max(1, int(math.ceil(tc.epochs * len(ds) / tc.batch_size)))
     torch.manual_seed(tc.seed)
     model = WorldModel(cfg).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    out_dir = Path(out_dir)
     start = 0
-    if resume and (out_dir / "latest").exists():
-        loaded, _, _, doc = checkpoint.load(out_dir, map_location=device)
-        model.load_state_dict(loaded.state_dict())
+    if doc is not None:
+        checkpoint.load_weights(out_dir, model, map_location=device)
         checkpoint.load_optimizer(out_dir, opt)
         start = int(doc["step"])
         if rank == 0:
@@ -198,6 +249,7 @@ def train(
         new_file = not metrics_path.exists() or start == 0
         if start == 0 and metrics_path.exists():
             metrics_path.unlink()
+        _truncate_metrics(metrics_path, start)
         fcsv = open(metrics_path, "a", newline="")
         writer = csv.writer(fcsv)
         if new_file:
@@ -237,16 +289,26 @@ def train(
         with autocast:
             terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
         loss = terms["loss"]
-        if not torch.isfinite(loss):
+        # every rank stops on the same step, before any non-finite update is applied or saved
+        finite = bool(torch.isfinite(loss.detach()))
+        if not _all_ranks_agree(finite, world):
+            value = loss.item() if not finite else "non-finite on another rank"
             msg = (
-                f"loss became {loss.item()} at step {step} (terms: "
+                f"loss became {value} at step {step} (terms on rank {rank}: "
                 f"{ {k: float(v.detach()) for k, v in terms.items()} }); the last good checkpoint "
                 f"is kept in {out_dir}"
             )
             raise TrainingDiverged(msg)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        # after DDP's all-reduce the gradients, hence their norm, are the same on every rank
+        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        if not torch.isfinite(grad_norm):
+            raise TrainingDiverged(
+                f"gradient norm became {grad_norm.item()} at step {step} with a finite loss "
+                f"({loss.item():.4g}); no update was applied, the last good checkpoint is kept "
+                f"in {out_dir}"
+            )
         opt.step()
         done = step + 1
         last = {k: float(v.detach()) for k, v in terms.items()}

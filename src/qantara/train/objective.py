@@ -1,5 +1,6 @@
 """The joint bridge-flow loss: L = w_z L_bridge + w_a L_flow + w_sig SIGReg.
 
+The interpolants live in model/interpolants.py, shared with inference.
 State axis (Brownian bridge between consecutive clean latents):
   z~_{t+1} = (1 - tau) z_t + tau z_{t+1} + gamma sqrt(tau (1 - tau)) eps_z,
   loss || z_hat_{t+1} - z_{t+1} ||^2 on blocks with tau_z < 1.
@@ -13,24 +14,10 @@ import torch
 import torch.nn.functional as F
 
 from ..config import ObjectiveConfig
+from ..model.interpolants import flow_interpolate, flow_velocity_target, state_interpolate
 from ..model.predictor import Predictor
 from ..model.sigreg import random_projections, sigreg
 from .modes import sample_taus
-
-
-def bridge_interpolate(z_prev, z_next, tau, gamma, eps):
-    """The state-axis interpolant; tau (..., 1) broadcast over the latent dimension."""
-    return (
-        (1 - tau) * z_prev + tau * z_next + gamma * torch.sqrt((tau * (1 - tau)).clamp_min(0)) * eps
-    )
-
-
-def flow_interpolate(a, tau, eps):
-    return tau * a + (1 - tau) * eps
-
-
-def flow_velocity_target(a, eps):
-    return a - eps
 
 
 def predictor_loss(
@@ -67,10 +54,7 @@ def predictor_loss(
     ar = actions.repeat(M, 1, 1)
     z_prev, z_next = zr[:, :-1], zr[:, 1:]
     tz = tau_z[..., None]
-    if cfg.bridge:
-        z_noisy = bridge_interpolate(z_prev, z_next, tz, cfg.gamma, eps_z)
-    else:
-        z_noisy = flow_interpolate(z_next, tz, eps_z)
+    z_noisy = state_interpolate(z_prev, z_next, tz, cfg.gamma, eps_z, cfg.bridge)
     a_noisy = flow_interpolate(ar, tau_a[..., None], eps_a)
     # block 0: start token + clean z_0
     ones = torch.ones(M * B, 1, device=dev)
