@@ -326,3 +326,151 @@ def test_cached_and_full_cem_pick_the_same_elites_every_iteration(monkeypatch):
             for c in (c_cached, c_full)
         ]
         assert torch.equal(*elites)
+
+
+def test_bf16_copy_keeps_time_embedding_and_rope_tables_in_float32():
+    model, _ = _random_model(8)
+    p32, p16 = model.predictor, predictor_in(model, torch.bfloat16)
+    assert p16.time_emb.freqs.dtype == p16.rope.inv_freq.dtype == torch.float32
+    tau = torch.tensor([0.0, 1 / 3, 0.5, 0.7311, 1.0])
+    assert torch.equal(p16.time_emb.sinusoid(tau), p32.time_emb.sinusoid(tau))
+    pos = torch.arange(8)
+    torch.testing.assert_close(p16.rope.angles(pos), p32.rope.angles(pos), rtol=0, atol=0)
+    # the embedding itself then differs only by its bf16 matmuls
+    e32, e16 = p32.time_emb(tau), p16.time_emb(tau).float()
+    assert ((e16 - e32).norm() / e32.norm()) < 0.02
+
+
+def test_cem_refits_the_std_with_the_unbiased_estimator():
+    g = torch.Generator().manual_seed(0)
+    noises = [torch.randn(1, 8, 2, 1, generator=g) for _ in range(2)]
+    seen = []
+
+    def cost(c):
+        seen.append(c.clone())
+        return c.pow(2).sum((-1, -2))
+
+    draws = iter(noises)
+    cem(cost, 1, 2, 1, 8, 3, 2, 1.0, g, sample=lambda shape, gen: next(draws))
+    first = seen[0]
+    elite = first[0, cost(first)[0].topk(3, largest=False).indices]
+    mean, std = elite.mean(0), elite.std(0, unbiased=True)
+    expected = mean + std * noises[1][0]
+    expected[0] = mean
+    torch.testing.assert_close(seen[1][0], expected)
+
+
+class ContextSpy(PARADIGMS["bc"]):
+    """BC that records the context window it is given."""
+
+    seen = []
+
+    def _tokens(self, z, a, z_goal, g, rows):
+        ContextSpy.seen.append((z.clone(), a.clone()))
+        return torch.full((len(rows), 1, a.shape[-1]), 5.0)  # far outside the bounds
+
+
+def test_goal_blind_context_is_three_latents_and_the_executed_actions(monkeypatch):
+    import qantara.infer.policy as policy_mod
+
+    model, cfg = _random_model(9)
+    monkeypatch.setitem(policy_mod.PARADIGMS, "bc", ContextSpy)
+    ContextSpy.seen.clear()
+    pol = Policy(model, cfg, _norm(2), "bc", action_low=[-0.1, -0.2], action_high=[0.1, 0.2])
+    pol.reset(2)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 255, (2, 64, 64, 3), dtype=np.uint8) for _ in range(4)]
+    for px in frames:
+        for _ in range(cfg.frameskip):
+            pol.act(px)
+    lengths = [(z.shape[1], a.shape[1]) for z, a in ContextSpy.seen]
+    assert lengths == [(1, 0), (2, 1), (3, 2), (3, 2)]  # 3 clean latents + the target = T = 4
+    z, a = ContextSpy.seen[-1]
+    encoded = [pol.encode(px) for px in frames[1:]]
+    torch.testing.assert_close(z, torch.stack(encoded, 1))
+    executed = torch.tensor([0.1, 0.2]).repeat(cfg.frameskip)  # what the env got: clipped
+    torch.testing.assert_close(a, executed.expand_as(a))
+
+
+def test_bridge_off_puts_gaussian_sources_in_every_tau_z_zero_state_slot():
+    spy, ctx = Spy(), _ctx()
+    src = torch.randn(2, 3)
+    bc_actions(spy, ctx, 2, torch.zeros(2, 4), bridge=False, source=src)
+    assert all(torch.equal(c["z_in"], src) for c in spy.calls)
+    spy.calls.clear()
+    video_inverse_actions(spy, ctx, 2, torch.zeros(2, 4), torch.zeros(2, 4), False, src)
+    torch.testing.assert_close(spy.calls[0]["z_in"], src)
+    with pytest.raises(ValueError, match="Gaussian source"):
+        bc_actions(spy, ctx, 2, torch.zeros(2, 4), bridge=False)
+
+
+def test_bridge_off_forward_rollout_reprojects_on_the_straight_chord():
+    from qantara.infer.rollout import forward_step
+
+    spy, ctx = Spy(z_shift=1.0), _ctx()
+    src = torch.randn(2, 3)
+    z_hat = forward_step(spy, ctx, torch.zeros(2, 4), 4, 1.0, None, bridge=False, source=src)
+    z_ins = [c["z_in"] for c in spy.calls]
+    torch.testing.assert_close(z_ins[0], src)
+    x_hat = ctx.z[:, -1] + 1.0  # the spy's prediction at every step
+    for k, z_in in enumerate(z_ins[1:], start=1):
+        t = k / 4
+        torch.testing.assert_close(z_in, t * x_hat + (1 - t) * src)
+    torch.testing.assert_close(z_hat, x_hat)
+
+
+def test_bridge_off_checkpoints_plan_from_noise_sources():
+    """A bridge-off model's paradigms pass noise, not z_t, into the tau_z = 0 slot."""
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    cfg.objective.bridge, cfg.predictor.residual_head = False, False
+    model = randomise_zero_init(WorldModel(cfg.validate())).eval()
+    E, D, A = 2, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    z, goal = torch.randn(E, 1, D), torch.randn(E, D)
+    for name in ("cem", "bc", "video_inverse"):
+        spy = Spy(A=A, D=D)
+        spy.forward = lambda a, zs, ta, tz, z_prev=None, spy=spy, **kw: (
+            spy.calls.append({"z_in": zs[:, -1].clone(), "tau_z": tz[:, -1].clone()})
+            or (torch.zeros(a.shape), zs.clone())
+        )
+        p = PARADIGMS[name](model, cfg.plan, cached=False, predictor=spy)
+        with torch.no_grad():
+            p.tokens(z, z.new_zeros(E, 0, A), goal, torch.Generator().manual_seed(1))
+        sources = [c["z_in"] for c in spy.calls if (c["tau_z"] == 0).all()]
+        assert sources, name
+        for s in sources:
+            assert not torch.allclose(s[:E], z[:, -1]), name  # not z_t: Gaussian noise
+
+
+def test_latency_is_per_step_at_batch_one_after_a_warm_up(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(protocol.time, "perf_counter", clock)
+
+    class Planner:  # one call per 25 steps, the first one slow (compilation, caches)
+        def __init__(self):
+            self.calls, self.left = 0, 0
+
+        def reset(self, n, seed=0):
+            assert n == 1
+            self.left = 0
+
+        def act(self, px, goal, active=None):
+            assert px.shape[0] == 1
+            if self.left == 0:
+                clock.t += 5.0 if self.calls == 0 else 0.100 + 0.001 * self.calls
+                self.calls += 1
+                self.left = 25
+            self.left -= 1
+            return np.zeros((1, 2), np.float32)
+
+    n = 6
+    data = {
+        "start_state": np.full((n, 2), 20.0),
+        "goal_state": np.full((n, 2), 50.0),
+        "goal_pixels": np.zeros((n, 64, 64, 3), np.uint8),
+        "image_size": 64,
+    }
+    r = protocol.measure_latency("tworoom", Planner(), data, episodes=5, warmup=1)
+    per_step = [(100 + k) / 25 for k in range(1, 6)]
+    np.testing.assert_allclose(r["latency_ms_per_step_episodes"], per_step)
+    assert r["latency_ms_per_step"] == pytest.approx(np.median(per_step))

@@ -121,3 +121,77 @@ def test_training_and_inference_attention_paths_agree():
         v_inf, z_inf = pred(*args, z_prev=zp)
     torch.testing.assert_close(v_train.detach(), v_inf, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(z_train.detach(), z_inf, atol=1e-5, rtol=1e-5)
+
+
+def test_sigreg_is_the_trapezoid_over_the_symmetric_range_by_hand():
+    """Two samples at +-0.5 on one direction: mean cos = cos(t / 2), mean sin = 0.
+
+    The integral over [-3, 3] with 33 trapezoid knots, folded onto [0, 3]: weight delta at
+    t = 0 and t = 3, 2 delta between (delta = 3/16); then x N (= 2) samples."""
+    import math
+
+    z = torch.tensor([[[0.5], [-0.5]]])
+    proj = torch.ones(1, 1)
+    delta = 3 / 16
+    total = 0.0
+    for k in range(-16, 17):  # the symmetric grid, written out in full
+        t = k * delta
+        w = delta / 2 if abs(k) == 16 else delta
+        total += w * math.exp(-(t**2) / 2) * (math.cos(t / 2) - math.exp(-(t**2) / 2)) ** 2
+    expected = 2 * total
+    assert sigreg(z, proj).item() == pytest.approx(expected, rel=1e-5)
+    # twice the one-sided trapezoid on [0, 3]
+    one_sided = sum(
+        (delta / 2 if k in (0, 16) else delta)
+        * math.exp(-((k * delta) ** 2) / 2)
+        * (math.cos(k * delta / 2) - math.exp(-((k * delta) ** 2) / 2)) ** 2
+        for k in range(17)
+    )
+    assert sigreg(z, proj).item() == pytest.approx(2 * 2 * one_sided, rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("iterations", 0, "plan.iterations must be an integer >= 1"),
+        ("candidates", "many", "plan.candidates must be an integer"),
+        ("elites", 400, "must not exceed plan.candidates"),
+        ("elites", 1, "plan.elites must be >= 2"),
+        ("history", 4, "plan.history .4. must be within the training window"),
+        ("horizon", 0, "plan.horizon"),
+        ("state_steps", 0, "plan.state_steps"),
+        ("action_steps", 1.5, "plan.action_steps"),
+        ("init_std", 0.0, "plan.init_std must be a number > 0"),
+        ("max_rows", 0, "plan.max_rows"),
+        ("precision", "fp8", "plan.precision"),
+    ],
+)
+def test_every_plan_value_is_validated_by_name(key, value, message):
+    from qantara.config import preset
+
+    cfg = preset("cpu")
+    setattr(cfg.plan, key, value)
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+
+
+def test_bridge_off_with_the_residual_head_is_rejected():
+    from qantara.config import apply_overrides, preset
+
+    with pytest.raises(ValueError, match="residual_head=false"):
+        apply_overrides(preset("cpu"), ["objective.bridge=false"])
+    cfg = apply_overrides(
+        preset("cpu"), ["objective.bridge=false", "predictor.residual_head=false"]
+    )
+    assert not cfg.objective.bridge and not cfg.predictor.residual_head
+
+
+def test_plan_defaults_come_from_the_env_table_unless_set():
+    from qantara.config import ENV_PLAN_DEFAULTS, PlanConfig
+
+    assert ENV_PLAN_DEFAULTS["pusht"]["iterations"] == 30
+    assert PlanConfig().iterations is None
+    assert PlanConfig().resolved("pusht").iterations == 30
+    for env in ("tworoom", "cube", "reacher", None):
+        assert PlanConfig().resolved(env).iterations == 10
+    assert PlanConfig(iterations=7).resolved("pusht").iterations == 7

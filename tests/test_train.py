@@ -136,3 +136,150 @@ def test_two_process_gloo_step_matches_one_process(tworoom_file, tmp_path):
     scale = max(float(g.abs().max()) for g in single.values())
     for name in single:
         torch.testing.assert_close(ddp[name], single[name], rtol=1e-3, atol=1e-4 * scale, msg=name)
+
+
+def test_loaded_checkpoint_takes_the_plan_defaults_of_its_env(tmp_path):
+    from qantara.data.clips import Normaliser
+    from qantara.model.world_model import WorldModel
+
+    cfg = tiny_config()
+    cfg.plan.iterations = None
+    norm = Normaliser({"action": np.zeros(2, np.float32)}, {"action": np.ones(2, np.float32)})
+    model = WorldModel(cfg)
+    for env, expected in (("pusht", 30), ("tworoom", 10), ("reacher", 10)):
+        meta = {"dataset_attrs": {"env": env}}
+        checkpoint.save(tmp_path / env, model, cfg, norm, 1, meta=meta)
+        assert checkpoint.load(tmp_path / env)[1].plan.iterations == expected
+    cfg.plan.iterations = 4  # an explicit value wins over the table
+    checkpoint.save(tmp_path / "explicit", model, cfg, norm, 1, meta=meta | {})
+    checkpoint.save(
+        tmp_path / "explicit", model, cfg, norm, 1, meta={"dataset_attrs": {"env": "pusht"}}
+    )
+    assert checkpoint.load(tmp_path / "explicit")[1].plan.iterations == 4
+
+
+def test_resume_refuses_a_config_that_differs_and_names_the_key(tworoom_file, tmp_path):
+    cfg = tiny_config()
+    cfg.train.steps = 8
+    train(tworoom_file, cfg, tmp_path / "run", progress=False, stop_after=5)
+    other = tiny_config()
+    other.train.steps, other.objective.gamma = 8, 0.5
+    with pytest.raises(loop.ResumeConfigMismatch, match="objective.gamma: checkpoint 1.0, now 0.5"):
+        train(tworoom_file, other, tmp_path / "run", progress=False, resume=True)
+    assert (tmp_path / "run" / "latest").read_text() == "step_0000005"  # nothing was touched
+    train(
+        tworoom_file,
+        other,
+        tmp_path / "run",
+        progress=False,
+        resume=True,
+        allow_config_change=True,
+    )
+    assert checkpoint.load(tmp_path / "run")[1].objective.gamma == 0.5
+
+
+def test_train_cli_resume_uses_the_checkpoint_config(tworoom_file, tmp_path, capsys):
+    from qantara.cli import main as cli
+
+    out = str(tmp_path / "r")
+    base = ["train", "--data", str(tworoom_file), "--out", out, "--steps", "3"]
+    tiny = ["encoder.cnn_channels=8,8,16,16", "train.batch_size=8", "train.ckpt_every=2"]
+    assert cli(base + tiny) == 0
+    # no overrides: the checkpoint's config, not the cpu preset's, so nothing differs
+    assert cli(["train", "--data", str(tworoom_file), "--out", out, "--resume"]) == 0
+    rc = cli(base + ["--resume", "objective.gamma=0.5"])
+    assert rc == 2 and "objective.gamma" in capsys.readouterr().err
+    rc = cli(base + ["--resume", "--preset", "paper"])
+    assert rc == 2 and "--preset cpu" in capsys.readouterr().err
+
+
+def test_a_killed_run_resumes_without_duplicated_metric_rows(tworoom_file, tmp_path, monkeypatch):
+    cfg = tiny_config()
+    cfg.train.steps = 12
+    train(tworoom_file, cfg, tmp_path / "straight", progress=False)
+    real = loop.compute_losses
+    calls = {"n": 0}
+
+    def dies_at_step_8(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 9:  # steps 0..7 done and logged; the checkpoint is at 5
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(loop, "compute_losses", dies_at_step_8)
+    with pytest.raises(KeyboardInterrupt):
+        train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    assert [s for s, _ in _losses(tmp_path / "run")] == list(range(1, 9))
+    monkeypatch.setattr(loop, "compute_losses", real)
+    train(tworoom_file, cfg, tmp_path / "run", progress=False, resume=True)
+    a, b = _losses(tmp_path / "straight"), _losses(tmp_path / "run")
+    assert [s for s, _ in b] == list(range(1, 13))
+    np.testing.assert_allclose([v for _, v in a], [v for _, v in b], rtol=1e-5)
+
+
+def test_a_nan_gradient_stops_training_before_the_update(tworoom_file, tmp_path, monkeypatch):
+    cfg = tiny_config()
+    cfg.train.steps = 12
+    train(tworoom_file, cfg, tmp_path / "run", progress=False, stop_after=5)
+    real = loop.compute_losses
+
+    def nan_gradient(model, *args, **kw):
+        out = real(model, *args, **kw)
+        p = next(model.parameters())
+        # value 0, gradient 0 * inf = nan: the loss stays finite, its gradient does not
+        out["loss"] = out["loss"] + torch.sqrt(p.sum() * 0)
+        return out
+
+    monkeypatch.setattr(loop, "compute_losses", nan_gradient)
+    with pytest.raises(TrainingDiverged, match="gradient norm became nan at step 5"):
+        train(tworoom_file, cfg, tmp_path / "run", progress=False, resume=True)
+    assert (tmp_path / "run" / "latest").read_text() == "step_0000005"
+    model, *_ = checkpoint.load(tmp_path / "run")
+    assert all(torch.isfinite(p).all() for p in model.parameters())
+
+
+def _diverging_worker(rank, world, init_file, data_path, out_dir, result_dir):
+    import pathlib
+
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"file://{init_file}", rank=rank, world_size=world)
+    torch.set_num_threads(1)
+    real = loop.compute_losses
+
+    def poisoned_on_rank_1(*args, **kw):
+        out = real(*args, **kw)
+        if rank == 1:
+            out["loss"] = out["loss"] * float("nan")
+        return out
+
+    loop.compute_losses = poisoned_on_rank_1
+    cfg = tiny_config()
+    cfg.train.steps = 4
+    try:
+        train(data_path, cfg, out_dir, progress=False)
+        msg = "finished"
+    except TrainingDiverged as e:
+        msg = str(e)
+    pathlib.Path(result_dir, f"rank{rank}.txt").write_text(msg)
+    dist.destroy_process_group()
+
+
+def test_under_ddp_a_nan_on_one_rank_stops_every_rank(tworoom_file, tmp_path):
+    ctx = torch.multiprocessing.spawn(
+        _diverging_worker,
+        args=(2, str(tmp_path / "init"), str(tworoom_file), str(tmp_path / "run"), str(tmp_path)),
+        nprocs=2,
+        join=False,
+    )
+    import time
+
+    deadline = time.monotonic() + 120
+    while not ctx.join(timeout=5):  # returns as each process ends; True once all have
+        if time.monotonic() > deadline:
+            for p in ctx.processes:
+                p.kill()
+            pytest.fail("a rank hung")
+    msgs = [(tmp_path / f"rank{r}.txt").read_text() for r in (0, 1)]
+    assert all("loss became" in m and "at step 0" in m for m in msgs), msgs
+    assert not (tmp_path / "run" / "latest").exists()
