@@ -57,8 +57,9 @@ def replay_hit_rate(env, data_path, windows: int = 60, seed: int = 0) -> float:
         ep_len, ep_off = f["ep_len"][()], f["ep_offset"][()]
     rng = np.random.default_rng(seed)
     hits = 0
+    long_enough = np.flatnonzero(ep_len > 25)  # episodes vary in length
     for _ in range(windows):
-        e = rng.integers(len(ep_len))
+        e = rng.choice(long_enough)
         s = ep_off[e] + rng.integers(ep_len[e] - 25)
         env.set_state(state[s])
         env.set_goal_state(state[s + 25])

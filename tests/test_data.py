@@ -107,10 +107,23 @@ def test_bad_input_names_the_problem(tmp_path, edit, message):
         ClipDataset(path)
 
 
-def test_short_episode_is_rejected(tmp_path):
-    path = _write(tmp_path / "d.h5", lengths=(30, 12))
-    with pytest.raises(DatasetError, match="episode 1 .* 12 steps, shorter than one clip"):
-        ClipDataset(path)
+def test_short_episodes_are_skipped_and_counted_not_rejected(tmp_path):
+    path = _write(tmp_path / "d.h5", lengths=(30, 12, 16, 15))
+    ds = ClipDataset(path)  # span 16 rows: episodes of 12 and 15 rows hold no clip
+    assert ds.skipped_episodes == 2
+    assert len(ds) == (30 - 16 + 1) + 1
+    only_short = _write(tmp_path / "short.h5", lengths=(12, 15))
+    with pytest.raises(DatasetError, match="no episode is long enough for one clip"):
+        ClipDataset(only_short)
+
+
+def test_eval_starts_skip_episodes_too_short_for_a_goal():
+    from qantara.eval.protocol import sample_starts
+
+    ep_len = np.array([30, 20, 26, 25])
+    ep_off = np.concatenate([[0], np.cumsum(ep_len)[:-1]])
+    st = sample_starts(ep_len, ep_off, 200, seed=0)
+    assert st.skipped_episodes == 2 and set(st.episode) == {0, 2}
 
 
 def test_reads_stable_worldmodel_layout(tmp_path):
@@ -162,4 +175,4 @@ def test_collect_cli_writes_file_and_rate(tmp_path):
     import json
 
     doc = json.loads(res.read_text())
-    assert doc["env_steps"] == 60 and doc["env_steps_per_s"] > 0 and "command" in doc
+    assert 3 <= doc["env_steps"] <= 60 and doc["env_steps_per_s"] > 0 and "command" in doc

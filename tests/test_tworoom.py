@@ -4,7 +4,7 @@ import pytest
 
 from qantara import envs
 from qantara.data.collect import collect
-from qantara.envs.tworoom import WORLD, TwoRoomEnv, move
+from qantara.envs.tworoom import WORLD, TwoRoomEnv, is_free, move
 
 from .conftest import replay_hit_rate, same_bytes
 
@@ -26,41 +26,96 @@ def test_same_seed_same_bytes_regardless_of_workers(tmp_path):
     assert not same_bytes(a, c, columns=("pixels",))
 
 
+def test_geometry_and_speed_are_tworoom_v1s():
+    L = TwoRoomEnv().layout
+    assert (WORLD, L.border, L.wall_x, L.wall_thickness) == (224.0, 14.0, 112.0, 10.0)
+    assert (L.door_y, L.door_half, L.agent_radius, L.dot_std) == (49.0, 14.0, 7.0, 7.0)
+    assert (L.speed, L.success_radius) == (5.0, 16.0)
+    new = move(L, np.array([60.0, 150.0]), np.array([1.0, -0.5]))  # free space
+    np.testing.assert_allclose(new, [65.0, 147.5])
+    np.testing.assert_allclose(move(L, np.array([60.0, 150.0]), [3.0, 0.0]), [65.0, 150.0])
+
+
 def test_success_on_hand_placed_states():
     env = TwoRoomEnv()
     env.reset(seed=0)
-    r = env.layout.success_radius  # 16 px of 224 -> 4.57 of 64
-    assert r == pytest.approx(16 * 64 / 224)
-    env.set_goal_state([20.0, 20.0])
-    env.set_state([20.0 + 0.9 * r, 20.0])
+    env.set_goal_state([60.0, 60.0])
+    env.set_state([60.0 + 15.9, 60.0])
     assert env.is_success()
-    env.set_state([20.0 + 1.1 * r, 20.0])
+    env.set_state([60.0 + 16.1, 60.0])
     assert not env.is_success()
-    env.set_state([20.0 + 0.6 * r, 20.0 + 0.6 * r])  # diagonal: 0.85 r
+    env.set_state([60.0 + 11.0, 60.0 + 11.0])  # diagonal: 15.6
     assert env.is_success()
 
 
-def test_wall_blocks_outside_the_door_and_door_lets_through():
-    env = TwoRoomEnv()
-    L = env.layout
-    pos = np.array([L.wall_lo - 0.5, 12.0])  # left of the wall, far from the door
-    new = move(L, pos, np.array([1.0, 0.0]))
-    assert new[0] < L.wall_lo
-    pos = np.array([L.wall_lo - 0.5, L.door_y])
-    for _ in range(4):
+def test_the_disc_collides_with_walls_and_fits_the_door_only_centred():
+    L = TwoRoomEnv().layout
+    pos = np.array([95.0, 150.0])  # left of the wall, far from the door
+    for _ in range(5):
         pos = move(L, pos, np.array([1.0, 0.0]))
-    assert pos[0] > L.wall_hi
+    assert pos[0] <= L.wall_lo - L.agent_radius + 1e-9  # the disc's edge stops at the face
+    assert pos[0] > L.wall_lo - L.agent_radius - 1.0
+    pos = np.array([95.0, L.door_y])  # lined up with the door: through
+    for _ in range(8):
+        pos = move(L, pos, np.array([1.0, 0.0]))
+    assert pos[0] > L.wall_hi + L.agent_radius
+    # inside the opening by its centre but not by its radius: a door post stops it
+    pos = np.array([95.0, L.door_y + L.door_half - 3.0])
+    for _ in range(8):
+        pos = move(L, pos, np.array([1.0, 0.0]))
+    assert pos[0] < L.wall_x
+    assert not is_free(L, np.array([L.wall_x, L.door_y + L.door_half - 3.0]))
 
 
 def test_agent_stays_on_the_board():
     env = TwoRoomEnv()
     env.reset(seed=1)
+    L = env.layout
     rng = np.random.default_rng(0)
     for _ in range(500):
         env.step(rng.uniform(-1, 1, 2))
-        assert env.layout.lo <= env.pos[0] <= env.layout.hi
-        assert env.layout.lo <= env.pos[1] <= env.layout.hi
-        assert 0 < env.pos[0] < WORLD
+        assert L.lo <= env.pos[0] <= L.hi and L.lo <= env.pos[1] <= L.hi
+        assert is_free(L, env.pos)
+
+
+def test_look_is_tworoom_v1s_and_the_target_is_not_drawn():
+    env = TwoRoomEnv(image_size=224)
+    env.reset(seed=0)
+    env.set_state([60.0, 150.0])
+    env.set_goal_state([170.0, 40.0])
+    img = env.render()
+    assert img[5, 5].tolist() == [0, 0, 0]  # border
+    assert img[150, 112].tolist() == [0, 0, 0]  # the wall
+    assert img[49, 112].tolist() == [255, 255, 255]  # the door
+    assert img[100, 180].tolist() == [255, 255, 255]  # empty floor
+    assert img[150, 60].tolist() == [255, 0, 0]  # the dot's centre is pure red
+    env.set_goal_state([100.0, 100.0])
+    assert np.array_equal(env.render(), img)
+    small = TwoRoomEnv(image_size=64)
+    small.set_state([60.0, 150.0])
+    assert small.render().shape == (64, 64, 3)
+
+
+def test_episodes_end_on_arrival_and_lengths_vary(tworoom_file):
+    with h5py.File(tworoom_file) as f:
+        ep_len, reached, off = f["ep_len"][()], f["reached"][()], f["ep_offset"][()]
+        state, pos_agent = f["state"][()], f["pos_agent"][()]
+    assert np.array_equal(state, pos_agent)
+    assert len(set(ep_len.tolist())) > 5
+    for n, o in zip(ep_len, off):
+        assert reached[o : o + n - 1].sum() == 0  # nothing after the arrival
+        assert reached[o + n - 1] == 1 or n == 61  # arrived, or ran out of steps
+
+
+def test_few_windows_start_solved(tmp_path):
+    from qantara.data.stats import started_solved
+
+    path = tmp_path / "tr.h5"
+    collect("tworoom", 150, path, seed=1, workers=1, progress=False)
+    frac = started_solved("tworoom", path)["started_solved_fraction"]
+    # 12% before TwoRoom-v1 (the collector kept going after arrival, U-turns included);
+    # the noisy expert alone leaves ~3% even in free space (see the README)
+    assert frac < 0.12, frac
 
 
 def test_bad_action_is_rejected():
@@ -70,12 +125,12 @@ def test_bad_action_is_rejected():
         env.step([np.nan, 0.0])
 
 
-def test_expert_reaches_its_first_target_in_most_episodes(tworoom_file):
-    with h5py.File(tworoom_file) as f:
-        reached, ep = f["reached"][()], f["ep_idx"][()]
-        n = len(f["ep_len"])
-    rate = np.mean([reached[ep == e].any() for e in range(n)])
-    assert rate >= 0.8
+def test_expert_reaches_its_target_in_most_episodes(tmp_path):
+    path = tmp_path / "tr.h5"
+    collect("tworoom", 60, path, seed=2, workers=1, progress=False)
+    with h5py.File(path) as f:
+        reached, ep_len = f["reached"][()], f["ep_len"][()]
+    assert reached.sum() / len(ep_len) >= 0.5
 
 
 def test_replaying_recorded_actions_reaches_the_recorded_goal(tworoom_file):

@@ -97,7 +97,7 @@ class ClipDataset(torch.utils.data.Dataset):
         self.T, self.fs = num_frames, frameskip
         self.span = (num_frames - 1) * frameskip + 1  # rows a clip touches
         with h5py.File(self.path, "r") as f:
-            cols = validate(self.path, f, min_len=self.span)
+            cols = validate(self.path, f)
             self.ep_len = cols["ep_len"][()].astype(np.int64)
             self.ep_offset = cols["ep_offset"][()].astype(np.int64)
             raw_action = cols["action"][()].astype(np.float32)
@@ -114,8 +114,19 @@ class ClipDataset(torch.utils.data.Dataset):
         self.normaliser = normaliser
         act = normaliser.normalise("action", raw_action)
         self.action = np.nan_to_num(act, nan=0.0).astype(np.float32)  # last rows -> 0
-        starts = [off + np.arange(n - self.span + 1) for off, n in zip(self.ep_offset, self.ep_len)]
+        # episodes vary in length (Two-Room ends on arrival): those shorter than one clip
+        # are skipped and counted, never a reason to reject the file
+        self.skipped_episodes = int((self.ep_len < self.span).sum())
+        starts = [
+            off + np.arange(max(n - self.span + 1, 0))
+            for off, n in zip(self.ep_offset, self.ep_len)
+        ]
         self.starts = np.concatenate(starts).astype(np.int64)
+        if len(self.starts) == 0:
+            raise DatasetError(
+                f"{self.path}: no episode is long enough for one clip ({self.span} rows: "
+                f"{num_frames} frames every {frameskip}); the longest has {self.ep_len.max()}"
+            )
         if rendered is not None:  # datasets that rendered only some rows: clips on those
             frames = self.starts[:, None] + self.fs * np.arange(self.T)[None]
             self.starts = self.starts[rendered[frames].all(1)]

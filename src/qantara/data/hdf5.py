@@ -154,7 +154,7 @@ def validate(
         e = int(short[0])
         raise DatasetError(
             f"{path}: episode {e} (rows {ep_off[e]}..{ep_off[e] + ep_len[e] - 1}) "
-            f"has {ep_len[e]} steps, shorter than one clip ({min_len} steps)"
+            f"has {ep_len[e]} steps, shorter than {min_len}"
         )
     px = cols["pixels"]
     if px.dtype != np.uint8 or px.ndim != 4 or px.shape[-1] != 3:

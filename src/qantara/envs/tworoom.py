@@ -1,10 +1,14 @@
-"""Two-Room: PLDM-style 2D navigation through a door in a wall, in numpy.
+"""Two-Room: the LeWM suite's TwoRoom-v1 (stable-worldmodel), 2D navigation, in numpy.
 
-The world is a 64 x 64 square (world units = pixels of the default 64 px
-image); a vertical wall splits it into two rooms joined by one door. The agent
-is a point drawn as a Gaussian dot; the target is *not* drawn. Dynamics are
-deterministic: the action noise of the PLDM data lives in the expert
-(`TwoRoomExpert`), so a recorded action replays exactly from a recorded state.
+A 224 x 224 board framed by a border of 14 and split by a vertical wall at
+x = 112 (thickness 10) with one door centred at y = 49 (half-size 14). The
+agent is a disc of radius 7 that collides with the walls and the border; an
+action in [-1, 1]^2 moves it by 5 x action per axis. It is drawn as a red
+Gaussian dot (std 7) on white, walls black, the door white; the target is not
+drawn. Coordinates are board units (x = column, y = row), rendered at any image
+size. Dynamics are deterministic, so a recorded action replays exactly; the
+expert's noise lives in `TwoRoomExpert`. An episode ends when the agent is
+within 16 of the target.
 """
 
 from __future__ import annotations
@@ -16,79 +20,88 @@ import numpy as np
 
 from .checks import checked_action
 
-WORLD = 64.0  # world side, in the units of the 64 px canvas
+WORLD = 224.0  # board side, in TwoRoom-v1's units (pixels of its 224 px canvas)
 
 
 @dataclass(frozen=True)
 class TwoRoomLayout:
-    """Geometry of the PLDM defaults (all in world units)."""
+    """TwoRoom-v1's geometry, in board units."""
 
-    border: float = 5.0  # walls of this width frame the board
-    wall_width: float = 3.0
-    door_half: float = 4.0
-    door_y: float = WORLD / 2
-    max_step: float = 2.45  # displacement of a unit action
-    # LeWM-suite success: 16 px on a 224 px canvas, i.e. 16 * 64 / 224 world units.
-    success_radius: float = 16.0 * WORLD / 224.0
-    dot_std: float = 1.7
+    border: float = 14.0  # a solid frame of this width
+    wall_x: float = 112.0  # centre of the vertical wall
+    wall_thickness: float = 10.0
+    door_y: float = 49.0  # centre of the one door (off-centre along the wall)
+    door_half: float = 14.0
+    agent_radius: float = 7.0
+    speed: float = 5.0  # displacement per unit action, per axis
+    success_radius: float = 16.0
+    dot_std: float = 7.0
 
     @property
     def wall_lo(self) -> float:
-        return WORLD / 2 - self.wall_width / 2
+        return self.wall_x - self.wall_thickness / 2
 
     @property
     def wall_hi(self) -> float:
-        return WORLD / 2 + self.wall_width / 2
+        return self.wall_x + self.wall_thickness / 2
 
     @property
     def lo(self) -> float:
-        return self.border
+        """The lowest coordinate an agent's centre can take (border + radius)."""
+        return self.border + self.agent_radius
 
     @property
     def hi(self) -> float:
-        return WORLD - self.border
+        return WORLD - self.border - self.agent_radius
+
+    def wall_boxes(self) -> tuple[tuple[float, float, float, float], ...]:
+        """The two solid parts of the wall, (x0, x1, y0, y1), the door between them."""
+        return (
+            (self.wall_lo, self.wall_hi, self.border, self.door_y - self.door_half),
+            (self.wall_lo, self.wall_hi, self.door_y + self.door_half, WORLD - self.border),
+        )
 
 
-def _in_door(layout: TwoRoomLayout, y: float) -> bool:
-    return abs(y - layout.door_y) <= layout.door_half
+def is_free(layout: TwoRoomLayout, p: np.ndarray) -> bool:
+    """Whether a disc of the agent's radius centred at p touches neither border nor wall."""
+    x, y = float(p[0]), float(p[1])
+    if not (layout.lo <= x <= layout.hi and layout.lo <= y <= layout.hi):
+        return False
+    r2 = layout.agent_radius**2
+    for x0, x1, y0, y1 in layout.wall_boxes():
+        dx = max(x0 - x, 0.0, x - x1)
+        dy = max(y0 - y, 0.0, y - y1)
+        if dx * dx + dy * dy < r2:
+            return False
+    return True
 
 
-def move(layout: TwoRoomLayout, pos: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """One deterministic step: pos + max_step * action, stopped by walls.
+def move(layout: TwoRoomLayout, pos: np.ndarray, action: np.ndarray, substeps: int = 8):
+    """One deterministic step: pos + speed * clip(action), the disc stopped by walls.
 
-    Actions are clipped to [-1, 1] per axis. Crossing the wall band anywhere but
-    through the door leaves the agent against the wall face it came from.
+    The displacement (at most 7.1, the disc's diameter is 14) is split into substeps;
+    a blocked substep keeps whichever of its axis-aligned parts is free, so the disc
+    slides along a wall instead of sticking to it.
     """
     a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    new = pos + layout.max_step * a
-    new = np.clip(new, layout.lo, layout.hi)
-    x0, x1 = pos[0], new[0]
-    lo, hi = layout.wall_lo, layout.wall_hi
-    eps = 1e-3
-    if x0 < lo <= x1 or (lo <= x1 <= hi and x0 < lo):
-        # entering the band from the left: y where the path meets the face x = lo
-        frac = (lo - x0) / max(x1 - x0, 1e-12)
-        y_hit = pos[1] + frac * (new[1] - pos[1])
-        if not (_in_door(layout, y_hit) and _in_door(layout, new[1])):
-            new[0] = lo - eps
-    elif x0 > hi >= x1 or (lo <= x1 <= hi and x0 > hi):
-        frac = (x0 - hi) / max(x0 - x1, 1e-12)
-        y_hit = pos[1] + frac * (new[1] - pos[1])
-        if not (_in_door(layout, y_hit) and _in_door(layout, new[1])):
-            new[0] = hi + eps
-    elif lo <= x0 <= hi and not _in_door(layout, new[1]):
-        # inside the doorway: the door posts stop vertical motion
-        new[1] = np.clip(new[1], layout.door_y - layout.door_half, layout.door_y + layout.door_half)
-    return new
+    d = layout.speed * a / substeps
+    p = np.asarray(pos, dtype=np.float64).copy()
+    for _ in range(substeps):
+        for step in (d, np.array([d[0], 0.0]), np.array([0.0, d[1]])):
+            q = p + step
+            if is_free(layout, q):
+                p = q
+                break
+    return p
 
 
 def room_of(layout: TwoRoomLayout, x: float) -> int:
-    """0 for the left room, 1 for the right one (the doorway counts as its nearer side)."""
-    return 0 if x < WORLD / 2 else 1
+    """0 for the left room, 1 for the right one (split at the wall's centre line)."""
+    return 0 if x < layout.wall_x else 1
 
 
 class TwoRoomEnv(gym.Env):
-    """Goal-conditioned Two-Room navigation.
+    """Goal-conditioned Two-Room navigation (TwoRoom-v1).
 
     Observation: dict(pixels=(S, S, 3) uint8, proprio=(2,) agent xy, target=(2,)).
     State (what `set_state` takes and the dataset records): the agent xy.
@@ -96,7 +109,7 @@ class TwoRoomEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, image_size: int = 64, max_episode_steps: int = 200, layout=None):
+    def __init__(self, image_size: int = 64, max_episode_steps: int = 100, layout=None):
         if image_size < 16:
             raise ValueError(f"image_size must be >= 16, got {image_size}")
         self.layout = layout or TwoRoomLayout()
@@ -109,37 +122,36 @@ class TwoRoomEnv(gym.Env):
             proprio=gym.spaces.Box(0.0, WORLD, (2,), np.float32),
             target=gym.spaces.Box(0.0, WORLD, (2,), np.float32),
         )
+        self._grid = (np.arange(s) + 0.5) * (WORLD / s)  # pixel centres in board units
         self._background = self._draw_background()
-        self._grid = (np.arange(s) + 0.5) * (WORLD / s)  # pixel centres in world units
         self.pos = np.array([WORLD / 4, WORLD / 2])
         self.target = np.array([3 * WORLD / 4, WORLD / 2])
         self.steps = 0
 
-    # -- geometry helpers -------------------------------------------------
-    def sample_free_point(self, rng: np.random.Generator, room: int | None = None) -> np.ndarray:
-        """A uniform point inside one room (a margin of 1 from every wall)."""
+    def sample_free_point(self, rng: np.random.Generator) -> np.ndarray:
+        """A point uniform over the free board (either room) where the disc fits."""
         L = self.layout
-        room = int(rng.integers(2)) if room is None else room
-        xs = (L.lo + 1, L.wall_lo - 1) if room == 0 else (L.wall_hi + 1, L.hi - 1)
-        return np.array([rng.uniform(*xs), rng.uniform(L.lo + 1, L.hi - 1)])
+        while True:
+            p = rng.uniform(L.lo, L.hi, 2)
+            if is_free(L, p):
+                return p
 
     def _draw_background(self) -> np.ndarray:
-        s, L = self.image_size, self.layout
-        c = (np.arange(s) + 0.5) * (WORLD / s)
+        L, c = self.layout, self._grid
         X, Y = np.meshgrid(c, c)  # X: column (x), Y: row (y)
-        wall = (X < L.lo) | (X > L.hi) | (Y < L.lo) | (Y > L.hi)
-        band = (X >= L.wall_lo) & (X <= L.wall_hi) & (np.abs(Y - L.door_y) > L.door_half)
-        img = np.zeros((s, s, 3), np.uint8)
-        img[wall | band] = (120, 120, 120)
+        solid = (X < L.border) | (X > WORLD - L.border) | (Y < L.border) | (Y > WORLD - L.border)
+        for x0, x1, y0, y1 in L.wall_boxes():
+            solid |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+        img = np.full((self.image_size, self.image_size, 3), 255, np.uint8)
+        img[solid] = 0
         return img
 
-    # -- gymnasium API ----------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        rng = self.np_random
-        start_room = int(rng.integers(2))
-        self.pos = self.sample_free_point(rng, start_room)
-        self.target = self.sample_free_point(rng, 1 - start_room)
+        self.pos = self.sample_free_point(self.np_random)
+        self.target = self.sample_free_point(self.np_random)
+        while self.is_success():  # an episode never starts at its target
+            self.target = self.sample_free_point(self.np_random)
         self.steps = 0
         if options:
             if "state" in options:
@@ -153,22 +165,23 @@ class TwoRoomEnv(gym.Env):
         self.pos = move(self.layout, self.pos, action)
         self.steps += 1
         success = self.is_success()
-        truncated = self.steps >= self.max_episode_steps
-        return self._obs(), float(success), False, truncated, self._info()
+        truncated = self.steps >= self.max_episode_steps and not success
+        return self._obs(), float(success), success, truncated, self._info()
+
+    @staticmethod
+    def _xy(state, what: str) -> np.ndarray:
+        state = np.asarray(state, dtype=np.float64).reshape(-1)
+        if state.shape != (2,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"Two-Room {what} must be a finite (x, y), got {state!r}")
+        return state.copy()
 
     def set_state(self, state) -> None:
         """Place the agent at `state` = (x, y)."""
-        state = np.asarray(state, dtype=np.float64).reshape(-1)
-        if state.shape != (2,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"Two-Room state must be (x, y), got {state!r}")
-        self.pos = state.copy()
+        self.pos = self._xy(state, "state")
 
     def set_goal_state(self, state) -> None:
         """The goal of a goal-conditioned episode: the agent position of a later state."""
-        state = np.asarray(state, dtype=np.float64).reshape(-1)
-        if state.shape != (2,):
-            raise ValueError(f"Two-Room goal state must be (x, y), got {state!r}")
-        self.target = state.copy()
+        self.target = self._xy(state, "goal state")
 
     def get_state(self) -> np.ndarray:
         return self.pos.astype(np.float32)
@@ -177,15 +190,18 @@ class TwoRoomEnv(gym.Env):
         return bool(np.linalg.norm(self.pos - self.target) < self.layout.success_radius)
 
     def render(self) -> np.ndarray:
-        """The agent as a Gaussian dot (std 1.7 world units) over walls."""
+        """The agent as a red Gaussian dot (std 7 board units) over the board."""
         std = self.layout.dot_std
         gx = np.exp(-0.5 * ((self._grid - self.pos[0]) / std) ** 2)
         gy = np.exp(-0.5 * ((self._grid - self.pos[1]) / std) ** 2)
         dot = np.outer(gy, gx)  # rows = y, cols = x
+        peak = dot.max()
+        if peak > 0:  # as TwoRoom-v1: the brightest pixel is pure red at any image size
+            dot /= peak
         img = self._background.astype(np.float32)
-        img[..., 0] += 255.0 * dot
-        img[..., 1] += 200.0 * dot
-        return np.clip(img, 0, 255).astype(np.uint8)
+        img[..., 0] += (255.0 - img[..., 0]) * dot  # towards pure red (255, 0, 0)
+        img[..., 1:] *= (1.0 - dot)[..., None]
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
     def _obs(self) -> dict:
         return {
@@ -195,78 +211,79 @@ class TwoRoomEnv(gym.Env):
         }
 
     def _info(self) -> dict:
-        return {"success": self.is_success(), "state": self.get_state()}
+        success = self.is_success()
+        return {"success": success, "is_success": success, "state": self.get_state()}
 
 
 class TwoRoomExpert:
-    """Noisy door-then-target heuristic (the PLDM data policy).
+    """TwoRoom-v1's noisy door-then-target heuristic.
 
-    Heads for the door if the target is in the other room, steps through, then
-    heads for the target. Noise: 0.2 rad on the heading and the step length
-    scaled by N(1, 0.4) clipped to [0.2, 1.8], as in PLDM.
+    The unit direction to the waypoint (the door while the target is in the other room,
+    then the target) plus N(0, noise^2) per axis, clipped to [-1, 1]; with probability
+    `repeat` the previous action is taken again.
     """
 
     def __init__(
         self,
         env: TwoRoomEnv,
         rng: np.random.Generator,
-        speed: float = 0.55,
-        angle_noise: float = 0.2,
-        length_noise: float = 0.4,
+        noise: float = 2.0,
+        repeat: float = 0.05,
+        door_reach: float = 10.5,
     ):
-        self.env, self.rng = env, rng
-        self.speed, self.angle_noise, self.length_noise = speed, angle_noise, length_noise
+        self.env, self.rng, self.noise, self.repeat = env, rng, noise, repeat
+        self.door_reach = door_reach
+        self.last: np.ndarray | None = None
 
     def waypoint(self) -> np.ndarray:
+        """The target if it is in the agent's room (or once the agent is within
+        `door_reach` of the door's centre), else the door's centre."""
         env, L = self.env, self.env.layout
-        pos, target = env.pos, env.target
-        here, there = room_of(L, pos[0]), room_of(L, target[0])
-        in_band = L.wall_lo - 1.0 <= pos[0] <= L.wall_hi + 1.0
-        if here != there or (in_band and not _in_door(L, pos[1])):
-            near_door = abs(pos[1] - L.door_y) < L.door_half - 1.0
-            side = -1.0 if here == 0 else 1.0
-            if near_door and abs(pos[0] - WORLD / 2) < 6.0:
-                return np.array([WORLD / 2 - side * 6.0, L.door_y])  # go through
-            return np.array([WORLD / 2 + side * 5.0, L.door_y])  # approach the door
-        return target
+        door = np.array([L.wall_x, L.door_y])
+        same_room = room_of(L, env.pos[0]) == room_of(L, env.target[0])
+        if same_room or np.linalg.norm(door - env.pos) <= self.door_reach:
+            return env.target
+        return door
 
     def __call__(self) -> np.ndarray:
+        if self.last is not None and self.rng.random() < self.repeat:
+            return self.last
         delta = self.waypoint() - self.env.pos
-        dist = float(np.linalg.norm(delta))
-        angle = np.arctan2(delta[1], delta[0]) + self.rng.normal(0.0, self.angle_noise)
-        length = np.clip(self.rng.normal(1.0, self.length_noise), 0.2, 1.8)
-        # never overshoot the waypoint by more than the noise allows
-        mag = min(self.speed * length, max(dist / self.env.layout.max_step, 0.05) * length)
-        a = mag * np.array([np.cos(angle), np.sin(angle)])
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        norm = float(np.linalg.norm(delta))
+        direction = delta / norm if norm > 1e-9 else np.zeros(2)
+        a = np.clip(direction + self.rng.normal(0.0, self.noise, 2), -1.0, 1.0)
+        self.last = a.astype(np.float32)
+        return self.last
 
 
 def collect_episode(env: TwoRoomEnv, rng: np.random.Generator, max_steps: int = 100) -> dict:
-    """One fixed-length expert episode; a new target (in the other room) on each arrival.
+    """One expert episode from a random start to a random target: it ends on arrival
+    (within 16) or after `max_steps` steps, so lengths vary.
 
-    Returns per-row arrays: pixels, action (last row NaN), proprio, state, target,
-    and `reached` (1 on the rows where the expert arrived at its current target).
+    Returns per-row arrays: pixels, action (last row NaN), proprio, state, pos_agent
+    (stable-worldmodel's name for the agent position), target, and `reached`
+    (1 on the row where the agent arrived).
     """
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     expert = TwoRoomExpert(env, rng)
-    rows: dict[str, list] = {
-        k: [] for k in ("pixels", "action", "proprio", "state", "target", "reached")
-    }
+    names = ("pixels", "action", "proprio", "state", "pos_agent", "target", "reached")
+    rows: dict[str, list] = {k: [] for k in names}
 
     def record(o, reached):
         rows["pixels"].append(o["pixels"])
         rows["proprio"].append(o["proprio"])
         rows["state"].append(env.get_state())
+        rows["pos_agent"].append(env.get_state())
         rows["target"].append(o["target"])
         rows["reached"].append(np.int8(reached))
 
-    record(obs, 0)
+    record(obs, env.is_success())
     for _ in range(max_steps):
+        if env.is_success():
+            break
         a = expert()
         rows["action"].append(a)
-        obs, _, _, _, info = env.step(a)
-        record(obs, info["success"])
-        if info["success"]:
-            env.set_goal_state(env.sample_free_point(rng, 1 - room_of(env.layout, env.pos[0])))
+        obs, _, terminated, _, _ = env.step(a)
+        record(obs, terminated)
     rows["action"].append(np.full(2, np.nan, np.float32))  # no action after the last frame
     return {k: np.stack(v) for k, v in rows.items()}

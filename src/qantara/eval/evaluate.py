@@ -89,6 +89,7 @@ def evaluate(
             started.append(int(r["started_solved"].sum()))
             ms.append(r["ms_per_step"])
             records += episode_records(seed, data["starts"], r)
+            out["episodes_skipped_short"] = data["starts"].skipped_episodes
             if r["frames"]:
                 gif_frames[name] = r["frames"]
             if latency_episodes and seed == seeds[0]:

@@ -29,6 +29,7 @@ class EpisodeStarts:
     goal_rows: np.ndarray  # row + 25
     episode: np.ndarray
     step: np.ndarray
+    skipped_episodes: int = 0  # too short for a goal 25 steps after a start
 
 
 def sample_starts(
@@ -50,7 +51,8 @@ def sample_starts(
         raise DatasetError(f"no episode start leaves room for a goal {goal_offset} steps later")
     rows = rows[np.random.default_rng(seed).choice(len(rows), size=n, replace=len(rows) < n)]
     ep = np.searchsorted(ep_offset, rows, side="right") - 1
-    return EpisodeStarts(rows, rows + goal_offset, ep, rows - ep_offset[ep])
+    skipped = int((ep_len <= goal_offset).sum())
+    return EpisodeStarts(rows, rows + goal_offset, ep, rows - ep_offset[ep], skipped)
 
 
 def load_eval_data(path, starts_seed: int, episodes: int):

@@ -212,6 +212,11 @@ def train(
     tc = cfg.train
     ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip)
     cfg.with_action_dim(ds.action_dim).validate()
+    if ds.skipped_episodes and rank == 0:
+        print(
+            f"note: skipped {ds.skipped_episodes} of {len(ds.ep_len)} episodes shorter than "
+            f"one clip ({ds.span} rows)"
+        )
     if ds.image_shape[0] != cfg.encoder.image_size:
         print(
             f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
@@ -348,6 +353,7 @@ def train(
                     "data": str(data_path),
                     "total_steps": total,
                     "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
+                    "skipped_episodes": ds.skipped_episodes,
                 },
             )
     bar.close()
