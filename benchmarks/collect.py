@@ -1,11 +1,15 @@
 """Collection rate (env steps/s, 2 workers, 64 px pixels) and what the data looks like.
 
-Push-T: how far the block moves and turns over 25-step windows, how many windows
-start already solved. Reacher: the fraction of near-static steps, windows solved
-at the start. Writes results/collect-<env>.json.
+Every env: episode lengths and the fraction of 25-step windows that start already
+solved. Push-T: the collector's action std (DINO-WM's human demos: ~0.20 per axis),
+how far the block moves and turns over 25-step windows, and for the fixed-goal
+expert the fraction of episodes that end with coverage > 0.95 and their lengths.
+Reacher: the fraction of near-static steps. Writes results/collect-<env>.json.
 
-    python benchmarks/collect.py pusht --episodes 100
-    python benchmarks/collect.py reacher --episodes 40
+    python benchmarks/collect.py tworoom --episodes 200
+    python benchmarks/collect.py pusht --episodes 50
+    python benchmarks/collect.py reacher --episodes 40 [--policy random]
+    python benchmarks/collect.py cube --episodes 4 --render-every 5
 """
 
 from __future__ import annotations
@@ -49,13 +53,35 @@ def pusht_stats(f) -> dict:
         & (np.abs(wrap(a[:, 4] - g[:, 4])) < ANGLE_TOL)
     )
     coll = f["collector"][()]
+    ep_len, off = f["ep_len"][()], f["ep_offset"][()]
+    act = f["action"][()]
+    act = act[~np.isnan(act).any(1)]
+    out = {}
+    if (coll == 2).any():  # the fixed-goal expert
+        final = f["coverage"][()][off + ep_len - 1]
+        done = final > 0.95
+        out["expert"] = {
+            "episodes_ending_with_coverage_over_0.95": float(done.mean()),
+            "final_coverage_median": float(np.median(final)),
+            "steps_of_those_episodes": {
+                "mean": float((ep_len[done] - 1).mean()) if done.any() else None,
+                "median": float(np.median(ep_len[done] - 1)) if done.any() else None,
+                "max": int((ep_len[done] - 1).max()) if done.any() else None,
+            },
+        }
     return {
+        **out,
+        "action_std_per_axis": act.std(0).tolist(),
+        "dino_wm_human_demo_action_std_per_axis": 0.20,
         "windows": len(rows),
         "block_move_px": {"median": float(np.median(move)), "p90": float(np.percentile(move, 90))},
         "block_turn_deg": {"median": float(np.median(turn)), "p90": float(np.percentile(turn, 90))},
         "windows_moving_over_20px_or_20deg": float(np.mean((move > 20) | (turn > 20))),
         "windows_started_solved": float(solved / len(rows)),
-        "goal_directed_episode_fraction": float(coll[f["ep_offset"][()]].mean()),
+        "episodes_by_collector": {
+            name: float((coll[off] == code).mean())
+            for code, name in enumerate(("weak", "edges", "expert"))
+        },
     }
 
 
@@ -76,7 +102,22 @@ def reacher_stats(f) -> dict:
     }
 
 
-STATS = {"pusht": pusht_stats, "reacher": reacher_stats}
+def tworoom_stats(f) -> dict:
+    reached, off, ep_len = f["reached"][()], f["ep_offset"][()], f["ep_len"][()]
+    return {"episodes_arriving": float(reached[off + ep_len - 1].mean())}
+
+
+def lengths(f) -> dict:
+    n = f["ep_len"][()] - 1  # env steps (rows - 1)
+    return {
+        "min": int(n.min()),
+        "mean": float(n.mean()),
+        "median": float(np.median(n)),
+        "max": int(n.max()),
+    }
+
+
+STATS = {"pusht": pusht_stats, "reacher": reacher_stats, "tworoom": tworoom_stats}
 
 
 def main() -> None:
@@ -86,12 +127,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--render-every", type=int, help="cube: render 1 row in k")
     ap.add_argument("--look", choices=["fast", "original"], help="cube: rendering look")
+    ap.add_argument("--policy", help="the collector (pusht, reacher: see qantara collect)")
     ap.add_argument("--out")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "data.h5"
         steps = envs.spec(args.env).episode_steps
         kw = {"render_every": args.render_every} if args.render_every else {}
+        if args.policy:
+            kw["policy"] = args.policy
         env_kw = {"look": args.look} if args.look else {}
         rate = collect(
             args.env,
@@ -107,12 +151,13 @@ def main() -> None:
         doc = {"command": "python benchmarks/collect.py " + shlex.join(sys.argv[1:]), **rate}
         doc.pop("path")
         doc["bytes_per_row"] = path.stat().st_size / (rate["env_steps"] + rate["episodes"])
-        doc["data"] = {}
-        if args.env in STATS:
-            with h5py.File(path) as f:
-                doc["data"] = STATS[args.env](f)
+        with h5py.File(path) as f:
+            doc["data"] = {"episode_steps": lengths(f)}
+            if args.env in STATS:
+                doc["data"].update(STATS[args.env](f))
         doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
-    out = Path(args.out or f"results/collect-{args.env}.json")
+    suffix = f"-{args.policy}" if args.policy and args.policy != "expert" else ""
+    out = Path(args.out or f"results/collect-{args.env}{suffix}.json")
     write_result(out, doc)
 
 

@@ -102,3 +102,66 @@ def test_rendered_frame_matches_the_recorded_state(cube_file):
     e.reset(seed=0)
     e.set_state(state)
     assert np.abs(e.render().astype(int) - px).max() <= 2
+
+
+def test_frame_is_ogbench_visual_cube_single_at_the_same_state():
+    import gymnasium as gym
+    import ogbench  # noqa: F401  (registers the envs)
+
+    ours = CubeEnv(look="original")
+    ours.reset(seed=3)
+    og = gym.make(
+        "visual-cube-single-v0",
+        mode="data_collection",
+        terminate_at_goal=False,
+        width=64,
+        height=64,
+    ).unwrapped
+    og.reset(seed=3)
+    ours.step(np.array([0.3, -0.2, 0.1, 0.0, 0.5]))  # a state after a step, not a reset
+    state = ours.get_state()
+    nq, nv = og._model.nq, og._model.nv
+    og._data.qpos[:], og._data.qvel[:] = state[:nq], state[nq : nq + nv]
+    og._data.mocap_pos[og._cube_target_mocap_ids[0]] = state[-3:]
+    import mujoco
+
+    mujoco.mj_forward(og._model, og._data)
+    np.testing.assert_array_equal(ours.render(), og.render())
+
+
+def test_trajectories_do_not_depend_on_which_frames_are_rendered(tmp_path):
+    paths = {}
+    for k in (1, 5):
+        paths[k] = tmp_path / f"every{k}.h5"
+        collect(
+            "cube",
+            1,
+            paths[k],
+            seed=7,
+            workers=1,
+            max_steps=40,
+            progress=False,
+            collector_kwargs={"render_every": k},
+        )
+    assert same_bytes(paths[1], paths[5], columns=("state", "action", "qpos", "qvel"))
+
+
+def test_proprio_follows_set_state_and_the_mesh_cache_names_the_ogbench_version(env):
+    from importlib.metadata import version
+
+    from qantara.envs.cube import simplified_descriptions
+
+    other = CubeEnv(render_pixels=False)
+    other.reset(seed=11)
+    env.set_state(other.get_state())
+    pinch = env._og._data.site_xpos[env._og._pinch_site_id]
+    np.testing.assert_allclose(env._obs()["proprio"][:3], pinch, atol=1e-9)
+    np.testing.assert_allclose(env._obs()["proprio"], other._obs()["proprio"], atol=1e-6)
+    assert f"ogbench-{version('ogbench')}-" in str(simplified_descriptions())
+
+
+def test_qpos_and_qvel_columns(cube_file):
+    with h5py.File(cube_file) as f:
+        qpos, qvel, state = f["qpos"][()], f["qvel"][()], f["state"][()]
+    np.testing.assert_allclose(qpos, state[:, :21], atol=1e-6)
+    np.testing.assert_allclose(qvel, state[:, 21 : 21 + qvel.shape[1]], atol=1e-5)

@@ -176,3 +176,45 @@ def test_collect_cli_writes_file_and_rate(tmp_path):
 
     doc = json.loads(res.read_text())
     assert 3 <= doc["env_steps"] <= 60 and doc["env_steps_per_s"] > 0 and "command" in doc
+
+
+def test_the_first_episode_fixes_the_columns(tmp_path):
+    with pytest.raises(DatasetError, match="episode 1 lacks column 'state'"):
+        with EpisodeWriter(tmp_path / "a.h5") as w:
+            w.append(_episode(20))
+            ep = _episode(20)
+            del ep["state"]
+            w.append(ep)
+    with pytest.raises(DatasetError, match="episode 1 has a new column 'qpos'"):
+        with EpisodeWriter(tmp_path / "b.h5") as w:
+            w.append(_episode(20))
+            w.append(_episode(20) | {"qpos": np.zeros((20, 3), np.float32)})
+    with pytest.raises(DatasetError, match="column 'state' of episode 1 is float32 rows of"):
+        with EpisodeWriter(tmp_path / "c.h5") as w:
+            w.append(_episode(20))
+            w.append(_episode(20) | {"state": np.zeros((20, 3), np.float32)})
+    assert not list(tmp_path.iterdir())  # a failed writer leaves no file behind
+
+
+def test_a_non_numeric_column_is_a_dataset_error(tmp_path):
+    with pytest.raises(DatasetError, match="column 'note' of episode 0 is not numeric"):
+        with EpisodeWriter(tmp_path / "a.h5") as w:
+            w.append(_episode(20) | {"note": np.array(["x"] * 20)})
+    path = _corrupt(
+        _write(tmp_path / "b.h5"),
+        lambda f: (f.__delitem__("state"), f.create_dataset("state", data=np.array([b"s"] * 55))),
+    )
+    with pytest.raises(DatasetError, match="column 'state' must be numeric"):
+        ClipDataset(path)
+
+
+@pytest.mark.parametrize("column, row", [("ep_idx", 30), ("step_idx", 31)])
+def test_episode_and_step_indices_must_agree_with_the_offsets(tmp_path, column, row):
+    def shift(f):
+        v = f[column][()]
+        v[row] += 1
+        f[column][...] = v
+
+    path = _corrupt(_write(tmp_path / "d.h5"), shift)
+    with pytest.raises(DatasetError, match=f"column '{column}' is .* at row {row}"):
+        ClipDataset(path)

@@ -13,13 +13,31 @@ from .conftest import replay_hit_rate, same_bytes
 @pytest.fixture(scope="module")
 def pusht_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("pusht") / "pusht.h5"
-    collect("pusht", 8, path, seed=4, workers=1, max_steps=100, progress=False)
+    collect(
+        "pusht",
+        8,
+        path,
+        seed=4,
+        workers=1,
+        max_steps=100,
+        progress=False,
+        collector_kwargs={"policy": "mixed"},
+    )
     return path
 
 
 def test_same_seed_same_bytes(pusht_file, tmp_path):
     again = tmp_path / "again.h5"
-    collect("pusht", 8, again, seed=4, workers=2, max_steps=100, progress=False)
+    collect(
+        "pusht",
+        8,
+        again,
+        seed=4,
+        workers=2,
+        max_steps=100,
+        progress=False,
+        collector_kwargs={"policy": "mixed"},
+    )
     assert same_bytes(pusht_file, again)
     with h5py.File(pusht_file) as f:
         assert set(f["collector"][()]) == {0, 1}  # both collectors are in the mix
@@ -83,5 +101,66 @@ def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
 
 
 def test_bad_state_is_rejected():
-    with pytest.raises(ValueError, match="7 finite numbers"):
+    with pytest.raises(ValueError, match="5 or 7 finite numbers"):
         PushTEnv().set_state([1.0, 2.0, np.nan, 0, 0, 0, 0])
+
+
+def test_physics_is_the_benchmarks_frictionless_bar_twice_thin_walls():
+    import pymunk
+
+    env = PushTEnv()
+    assert all(sh.friction == 0.0 for sh in env.space.shapes)
+    assert env.block.mass == 1.0 and env.block.moment == pytest.approx(3000.0)
+    walls = [sh for sh in env.space.shapes if isinstance(sh, pymunk.Segment)]
+    assert len(walls) == 4 and all(w.radius == 2.0 for w in walls)
+
+
+def test_a_frictionless_push_slides_past_the_face():
+    """Pushed at 45 degrees onto the bar's long face, a frictionless contact only transmits
+    the normal component: the block moves along the normal, not along the push."""
+    env = PushTEnv(render_pixels=False)
+    env.set_state([200.0, 200.0, 256.0, 256.0, 0.0, 0.0, 0.0])  # the bar's top face at y 256
+    for _ in range(8):
+        env.step([0.3, 0.3])
+    s = env.get_state()
+    assert s[3] > 256.0 + 5  # pushed down, along the face's normal
+    assert abs(s[2] - 256.0) < 0.3 * (s[3] - 256.0)  # far less along the face
+
+
+def test_outline_is_the_union_and_pushes_hit_outer_faces_only():
+    from shapely.geometry import Point, Polygon
+
+    from qantara.envs.pusht import EdgePusher, tee_outline
+
+    outline = tee_outline(300.0, 250.0, 0.7)
+    assert len(outline) == 8
+    poly = Polygon(outline)
+    assert poly.area == pytest.approx(120 * 30 + 30 * 90)
+    env = PushTEnv(render_pixels=False)
+    env.set_state([60.0, 60.0, 300.0, 250.0, 0.7, 0.0, 0.0])
+    pusher = EdgePusher(env, np.random.default_rng(0))
+    shoulders = 0
+    for _ in range(200):
+        pusher.new_push()
+        c = pusher.contact
+        assert poly.exterior.distance(Point(c)) < 1e-6  # on the outline, never inside
+        assert poly.contains(Point(c + 2 * pusher.direction))  # pushing inward
+        assert not poly.contains(Point(pusher.approach))  # approached from outside
+        body = np.array([[np.cos(0.7), np.sin(0.7)], [-np.sin(0.7), np.cos(0.7)]]) @ (
+            c - [300.0, 250.0]
+        )
+        shoulders += abs(body[1] - 30.0) < 1e-6 and abs(body[0]) > 15.0
+    assert shoulders > 0  # the bar's underside beside the stem is pushed too
+
+
+def test_the_expert_pushes_the_t_onto_the_drawn_goal(tmp_path):
+    path = tmp_path / "expert.h5"
+    collect("pusht", 4, path, seed=0, workers=1, progress=False)
+    with h5py.File(path) as f:
+        cov, ep_len, off = f["coverage"][()], f["ep_len"][()], f["ep_offset"][()]
+        action, collector = f["action"][()], f["collector"][()]
+    final = cov[off + ep_len - 1]
+    assert (final > 0.95).sum() >= 3, final  # measured over 50 episodes in the README
+    assert (collector == 2).all()
+    steps = action[~np.isnan(action).any(1)]
+    assert 0.1 < steps.std(0).mean() < 0.3  # about the human demos' 0.2 per axis

@@ -82,3 +82,54 @@ def test_bad_state_is_rejected():
     env = ReacherEnv(render_pixels=False)
     with pytest.raises(ValueError, match="6 finite numbers"):
         env.set_state([0.0, 1.0])
+
+
+def test_the_target_is_invisible_unless_asked_for():
+    frames = {}
+    for draw in (False, True):
+        env = ReacherEnv(draw_target=draw)
+        env.reset(seed=0)
+        a = [0.3, -0.5, 0, 0, 0.1, 0.1]
+        env.set_state(a)
+        first = env.render()
+        env.set_state(a[:4] + [-0.12, 0.05])  # the same arm, the target elsewhere
+        frames[draw] = np.array_equal(first, env.render())
+    assert frames[False] and not frames[True]
+
+
+def test_success_is_checked_after_every_physics_substep():
+    env = ReacherEnv(render_pixels=False)
+    env.reset(seed=0)
+    start = [0.0, 0.0, 6.0, 0.0, 0.1, 0.1]  # the shoulder turning fast: 0.12 rad a substep
+    env.set_state(start)
+    env.physics.set_control([0.0, 0.0])
+    env.physics.step()
+    passed = env.physics.data.qpos.copy()  # the pose after the first of the two substeps
+    env.set_state(start)
+    env.set_goal_state(passed)
+    _, reward, _, _, info = env.step([0.0, 0.0])
+    assert not env.is_success()  # at the end of the step it has moved on
+    assert info["success"] and reward == 1.0  # but it was there in between
+
+
+def test_random_collector_and_qpos_columns(tmp_path):
+    path = tmp_path / "random.h5"
+    collect(
+        "reacher",
+        2,
+        path,
+        seed=0,
+        workers=1,
+        max_steps=30,
+        progress=False,
+        collector_kwargs={"policy": "random"},
+    )
+    with h5py.File(path) as f:
+        act, qpos, qvel, state = f["action"][()], f["qpos"][()], f["qvel"][()], f["state"][()]
+        assert f.attrs["policy"] == "random"
+    act = act[~np.isnan(act).any(1)]
+    assert act.min() < -0.8 and act.max() > 0.8 and abs(act.mean()) < 0.3
+    np.testing.assert_allclose(qpos, state[:, :2], atol=1e-6)
+    np.testing.assert_allclose(qvel, state[:, 2:4], atol=1e-6)
+    with pytest.raises(ValueError, match="unknown collector policy 'dance'"):
+        collect("reacher", 1, tmp_path / "x.h5", collector_kwargs={"policy": "dance"})

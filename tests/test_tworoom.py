@@ -146,3 +146,34 @@ def test_rendered_frame_matches_recorded_pixels(tworoom_file):
     env.reset(seed=0)
     env.set_state(state)
     assert np.array_equal(env.render(), px)
+
+
+@pytest.mark.parametrize("name", ["tworoom", "pusht", "reacher", "cube"])
+def test_set_goal_state_rejects_nan_and_wrong_shapes(name):
+    kw = {} if name == "tworoom" else {"render_pixels": False}
+    env = envs.make(name, **kw)
+    env.reset(seed=0)
+    good = np.asarray(env.get_state(), np.float64)
+    env.set_goal_state(good)
+    bad = good.copy()
+    bad[-1] = np.nan
+    with pytest.raises(ValueError, match="finite numbers"):
+        env.set_goal_state(bad)
+    with pytest.raises(ValueError, match="finite numbers"):
+        env.set_goal_state(good[:1])
+
+
+def test_collect_cli_selects_the_cube_look_and_checks_options(tmp_path, capsys):
+    import json
+
+    from qantara.cli import main as cli
+
+    out = tmp_path / "c.h5"
+    args = ["collect", "cube", "--episodes", "1", "--max-steps", "2", "--workers", "1"]
+    assert cli(args + ["--out", str(out), "--look", "original"]) == 0
+    with h5py.File(out) as f:
+        assert json.loads(f.attrs["env_kwargs"])["look"] == "original"
+    rc = cli(["collect", "tworoom", "--episodes", "1", "--out", str(out), "--look", "fast"])
+    assert rc == 2 and "--look is Cube's option" in capsys.readouterr().err
+    rc = cli(["collect", "tworoom", "--episodes", "1", "--out", str(out), "--policy", "random"])
+    assert rc == 2 and "unknown collector policy" in capsys.readouterr().err

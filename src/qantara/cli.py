@@ -22,6 +22,13 @@ def cmd_collect(args) -> int:
     from .data.collect import collect
 
     kw = {"render_every": args.render_every} if args.render_every else {}
+    if args.policy:
+        kw["policy"] = args.policy
+    env_kwargs = {}
+    if args.look:
+        if args.env != "cube":
+            raise ValueError(f"--look is Cube's option, not {args.env}'s")
+        env_kwargs["look"] = args.look
     stats = collect(
         args.env,
         args.episodes,
@@ -31,6 +38,7 @@ def cmd_collect(args) -> int:
         image_size=args.image_size,
         max_steps=args.max_steps,
         collector_kwargs=kw,
+        env_kwargs=env_kwargs,
     )
     print(
         f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
@@ -97,6 +105,14 @@ def main(argv: list[str] | None = None) -> int:
         "--render-every",
         type=int,
         help="cube: render only rows with step %% k == 0 (the frames clips with frameskip k read)",
+    )
+    c.add_argument(
+        "--policy",
+        help="the collector: pusht expert|mixed|weak|edges (default expert), "
+        "reacher expert|random (default expert)",
+    )
+    c.add_argument(
+        "--look", choices=["fast", "original"], help="cube: fast (default) or ogbench's picture"
     )
     c.add_argument("--results", help="also write the collection rate to this JSON file")
     c.set_defaults(fn=cmd_collect)

@@ -55,6 +55,7 @@ def collect(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     spec = envs.spec(env_name)
+    spec.check_collector(collector_kwargs)
     max_steps = max_steps or spec.episode_steps
     env_kwargs = {"image_size": image_size, **(env_kwargs or {})}
     attrs = {
@@ -62,6 +63,7 @@ def collect(
         "seed": seed,
         "image_size": image_size,
         "collector": spec.description,
+        "policy": collector_kwargs.get("policy", (spec.policies or ("default",))[0]),
         "env_kwargs": json.dumps(env_kwargs),
         "collector_kwargs": json.dumps(collector_kwargs),
     }

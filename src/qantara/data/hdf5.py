@@ -17,6 +17,8 @@ import hdf5plugin
 import numpy as np
 
 PER_EPISODE = ("ep_len", "ep_offset")
+# columns the project reads as numbers: anything else in them is a dataset error
+NUMERIC = ("action", "proprio", "state", "qpos", "qvel", "ep_idx", "step_idx", "rendered")
 
 
 class DatasetError(ValueError):
@@ -43,6 +45,7 @@ class EpisodeWriter:
         self.rows = 0
         self.ep_len: list[int] = []
         self.ep_offset: list[int] = []
+        self.schema: dict[str, tuple] | None = None  # fixed by the first episode
 
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -69,13 +72,42 @@ class EpisodeWriter:
             **kw,
         )
 
+    def _check_schema(self, episode: dict[str, np.ndarray]) -> None:
+        """The first episode fixes the columns, their dtypes and row shapes."""
+        e = len(self.ep_len)
+        for name, arr in episode.items():
+            if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
+                raise DatasetError(
+                    f"{self.path}: column {name!r} of episode {e} is not numeric ({arr.dtype})"
+                )
+        schema = {k: (v.dtype, v.shape[1:]) for k, v in episode.items()}
+        if self.schema is None:
+            self.schema = schema
+            return
+        for name in sorted(set(self.schema) - set(schema)):
+            raise DatasetError(f"{self.path}: episode {e} lacks column {name!r}")
+        for name in sorted(set(schema) - set(self.schema)):
+            raise DatasetError(
+                f"{self.path}: episode {e} has a new column {name!r} (the first episode fixes "
+                f"the columns: {sorted(self.schema)})"
+            )
+        for name, (dtype, shape) in schema.items():
+            if (dtype, shape) != self.schema[name]:
+                want = self.schema[name]
+                raise DatasetError(
+                    f"{self.path}: column {name!r} of episode {e} is {dtype} rows of {shape}, "
+                    f"episode 0's are {want[0]} rows of {want[1]}"
+                )
+
     def append(self, episode: dict[str, np.ndarray]) -> None:
+        if "action" not in episode:
+            raise DatasetError(f"{self.path}: episode {len(self.ep_len)} has no 'action' column")
         n = len(episode["action"])
-        episode = dict(episode)
+        episode = {k: np.asarray(v) for k, v in episode.items()}
         episode["ep_idx"] = np.full(n, len(self.ep_len), np.int32)
         episode["step_idx"] = np.arange(n, dtype=np.int32)
+        self._check_schema(episode)
         for name, arr in episode.items():
-            arr = np.asarray(arr)
             if len(arr) != n:
                 raise DatasetError(
                     f"{self.path}: column {name!r} has {len(arr)} rows, "
@@ -166,6 +198,23 @@ def validate(
             continue
         if d.shape[0] != n:
             raise DatasetError(f"{path}: column {name!r} has {d.shape[0]} rows, expected {n}")
+    for name in {*NUMERIC, *state_columns} & set(cols):
+        dt = cols[name].dtype
+        if not (np.issubdtype(dt, np.number) or dt == np.bool_):
+            raise DatasetError(f"{path}: column {name!r} must be numeric, got {dt}")
+    for name, label, expected in (
+        ("ep_idx", "episode", np.repeat(np.arange(len(ep_len)), ep_len)),
+        ("step_idx", "step", np.concatenate([np.arange(k) for k in ep_len])),
+    ):
+        if name in cols:
+            got = np.asarray(cols[name][()]).reshape(-1)
+            bad = np.flatnonzero(got != expected)
+            if bad.size:
+                r = int(bad[0])
+                raise DatasetError(
+                    f"{path}: column {name!r} is {got[r]} at row {r}, but ep_len/ep_offset put "
+                    f"that row at {label} {expected[r]}"
+                )
     act = cols["action"]
     if act.ndim != 2 or not np.issubdtype(act.dtype, np.floating):
         raise DatasetError(
@@ -184,7 +233,7 @@ def validate(
         )
     for name in state_columns:
         v = np.asarray(cols[name][()])
-        if not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
+        if not np.all(np.isfinite(v)):
             r = int(np.flatnonzero(~np.isfinite(v).reshape(len(v), -1).all(1))[0])
             raise DatasetError(f"{path}: column {name!r} is not finite at row {r}")
     return cols

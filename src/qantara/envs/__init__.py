@@ -21,13 +21,24 @@ class EnvSpec:
     description: str
     episode_steps: int = 100  # default episode length of the collector
     env_kwargs: dict = field(default_factory=dict)
+    policies: tuple[str, ...] = ()  # the collector's `policy` choices (first = default)
 
     def make(self, **kwargs):
         cls = getattr(importlib.import_module(self.module), self.env_class)
         return cls(**{**self.env_kwargs, **kwargs})
 
+    def check_collector(self, collector_kwargs: dict) -> None:
+        """A `policy` the collector does not have is an error naming the choices."""
+        if "policy" in collector_kwargs and collector_kwargs["policy"] not in self.policies:
+            choices = ", ".join(self.policies) or "none: it has one collector"
+            raise ValueError(
+                f"{self.name}: unknown collector policy {collector_kwargs['policy']!r} "
+                f"(choices: {choices})"
+            )
+
     def run_episode(self, env, rng, max_steps: int, **collector_kwargs) -> dict:
         """One collector episode: per-row arrays (pixels, action with a NaN last row, state...)."""
+        self.check_collector(collector_kwargs)
         fn = importlib.import_module(self.module).collect_episode
         return fn(env, rng, max_steps, **collector_kwargs)
 
@@ -60,7 +71,7 @@ register(
         "qantara.envs.tworoom",
         "TwoRoomEnv",
         2,
-        "PLDM Two-Room navigation, noisy door-then-target expert",
+        "TwoRoom-v1 navigation, noisy door-then-target expert, episodes end on arrival",
     )
 )
 register(
@@ -69,9 +80,9 @@ register(
         "qantara.envs.pusht",
         "PushTEnv",
         2,
-        "Push-T (DINO-WM semantics), 50% weak random pushes near the block, "
-        "50% goal-directed edge pushes",
-        episode_steps=200,
+        "Push-T (DINO-WM semantics), scripted expert pushing the T to the drawn goal pose",
+        episode_steps=300,
+        policies=("expert", "mixed", "weak", "edges"),
     )
 )
 register(
@@ -81,8 +92,9 @@ register(
         "PushTEnv",
         2,
         "Push-T, classic fixed goal pose (256, 256, pi/4), coverage > 0.95",
-        episode_steps=200,
+        episode_steps=300,
         env_kwargs={"task": "pusht-fixed"},
+        policies=("expert", "mixed", "weak", "edges"),
     )
 )
 register(
@@ -91,8 +103,10 @@ register(
         "qantara.envs.reacher",
         "ReacherEnv",
         2,
-        "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps",
+        "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps "
+        "(or uniform random actions)",
         episode_steps=200,
+        policies=("expert", "random"),
     )
 )
 register(

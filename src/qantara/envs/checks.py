@@ -14,6 +14,18 @@ def checked_action(action, dim: int, env_name: str) -> np.ndarray:
     return np.clip(a, -1.0, 1.0)
 
 
+def checked_state(state, sizes: tuple[int, ...], env_name: str, what: str = "state") -> np.ndarray:
+    """A flat float64 copy of `state` whose length is one of `sizes`, all finite; else
+    ValueError naming the env, what was expected and what came."""
+    s = np.asarray(state, np.float64).reshape(-1)
+    if s.shape[0] not in sizes or not np.all(np.isfinite(s)):
+        expected = " or ".join(str(n) for n in sizes)
+        raise ValueError(
+            f"{env_name} {what} must be {expected} finite numbers, got shape {s.shape}: {s!r}"
+        )
+    return s.copy()
+
+
 def wrap_angle(a):
     """Angle(s) to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi

@@ -8,6 +8,14 @@ loads arm meshes simplified once from the ones the installed ogbench ships
 the faces), cached under $QANTARA_CACHE (default ~/.cache/qantara). `look="original"`
 is the shipped picture.
 
+Frames come from the `front_pixels` camera, the visual env's observation (the
+env is switched to state observations so that ogbench does not render every
+step, which would otherwise make it pick its `front` camera). Stepping is
+ogbench's own, whether or not a frame is rendered: a frame is drawn from the
+state after forward kinematics, and the simulation data are restored afterwards
+(ogbench's control reads positions one substep stale after mj_step; refreshing
+them only on rendered steps would make rendered and unrendered runs diverge).
+
 State (what `set_state` takes and datasets record): qpos (21), qvel, then the
 target cube position (3). Success: the cube within 0.04 m of the target.
 """
@@ -25,10 +33,11 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action, step_result  # noqa: E402
+from .checks import checked_action, checked_state, step_result  # noqa: E402
 
 SUCCESS_RADIUS = 0.04
 CUBE_QPOS = slice(14, 17)
+CAMERA = "front_pixels"  # the camera of ogbench's visual-cube-single observations
 KEEP_FACES = 0.23  # 185k -> ~42k triangles over the arm
 
 
@@ -70,10 +79,12 @@ def simplify_obj(src: Path, dst: Path, keep: float = KEEP_FACES) -> tuple[int, i
 
 def simplified_descriptions() -> Path:
     """A copy of ogbench's scene descriptions with simplified UR5e meshes (made once)."""
+    from importlib.metadata import version as installed_version
+
     import ogbench
 
     src = Path(ogbench.__file__).parent / "manipspace" / "descriptions"
-    version = getattr(ogbench, "__version__", "unknown")
+    version = installed_version("ogbench")  # the wheel's metadata: a new release, a new cache
     out = cache_root() / f"ogbench-{version}-simplified-{KEEP_FACES}" / "descriptions"
     if out.exists():
         return out
@@ -132,6 +143,7 @@ class CubeEnv(gym.Env):
             proprio=gym.spaces.Box(-np.inf, np.inf, (9,), np.float32),
         )
         self._target_id = self._og._cube_target_mocap_ids[0]
+        self._scratch = None  # MjData the renderer restores the simulation from
 
     @property
     def data(self):
@@ -150,21 +162,18 @@ class CubeEnv(gym.Env):
     def set_state(self, state) -> None:
         import mujoco
 
-        state = np.asarray(state, np.float64).reshape(-1)
         nq, nv = self._og._model.nq, self._og._model.nv
-        if state.shape != (nq + nv + 3,) or not np.all(np.isfinite(state)):
-            raise ValueError(
-                f"Cube state must be {nq + nv + 3} finite numbers (qpos, qvel, "
-                f"target xyz), got shape {state.shape}"
-            )
+        state = checked_state(state, (nq + nv + 3,), "Cube", "state (qpos, qvel, target xyz)")
         d = self.data
         d.qpos[:], d.qvel[:] = state[:nq], state[nq : nq + nv]
         d.mocap_pos[self._target_id] = state[-3:]
         mujoco.mj_forward(self._og._model, d)
+        self._info = self._og.compute_ob_info()  # proprio of the new state, not the last step's
 
     def set_goal_state(self, state) -> None:
-        """Goal = the cube position of a (later) state."""
-        state = np.asarray(state, np.float64).reshape(-1)
+        """Goal = the cube position of a (later) state (a full state, or qpos at least)."""
+        nq, nv = self._og._model.nq, self._og._model.nv
+        state = checked_state(state, (nq, nq + nv + 3), "Cube", "goal state (qpos or a state)")
         self.data.mocap_pos[self._target_id] = state[CUBE_QPOS]
 
     def is_success(self) -> bool:
@@ -187,12 +196,20 @@ class CubeEnv(gym.Env):
         return step_result(self._obs(), self.is_success(), self.get_state())
 
     def render(self) -> np.ndarray:
-        """The frame of the current state (after mj_step MuJoCo's positions lag one
-        substep behind qpos; forward kinematics first makes the frame match the state)."""
+        """The `front_pixels` frame of the current state. After mj_step MuJoCo's positions
+        lag one substep behind qpos: forward kinematics makes the frame match the state,
+        then the data are restored, so rendering never changes the dynamics."""
         import mujoco
 
-        mujoco.mj_forward(self._og._model, self.data)
-        return self._og.render()
+        model, d = self._og._model, self.data
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(model)
+        mujoco.mj_copyData(self._scratch, model, d)
+        mujoco.mj_forward(model, d)
+        try:
+            return self._og.render(camera=CAMERA)
+        finally:
+            mujoco.mj_copyData(d, model, self._scratch)
 
     def _obs(self, render: bool | None = None) -> dict:
         info = self._info
@@ -226,7 +243,8 @@ def collect_episode(
     ob, info = og.set_new_target()
     env._info = info
     oracle.reset(ob, info)
-    rows: dict[str, list] = {k: [] for k in ("pixels", "action", "proprio", "state", "rendered")}
+    names = ("pixels", "action", "proprio", "state", "qpos", "qvel", "rendered")
+    rows: dict[str, list] = {k: [] for k in names}
 
     def record(t):
         draw = t % render_every == 0
@@ -234,6 +252,8 @@ def collect_episode(
         rows["pixels"].append(o["pixels"])
         rows["proprio"].append(o["proprio"])
         rows["state"].append(env.get_state())
+        rows["qpos"].append(env.data.qpos.astype(np.float32))
+        rows["qvel"].append(env.data.qvel.astype(np.float32))
         rows["rendered"].append(np.int8(draw))
 
     record(0)

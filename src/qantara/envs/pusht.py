@@ -15,18 +15,22 @@ classic fixed pose (256, 256, pi/4), success = coverage > 0.95).
 
 from __future__ import annotations
 
+import functools
+
 import gymnasium as gym
 import numpy as np
 import pymunk
 from PIL import Image, ImageDraw
 
-from .checks import checked_action, wrap_angle
+from .checks import checked_action, checked_state, wrap_angle
 
 BOARD = 512.0
 AGENT_RADIUS = 15.0
 SCALE, LENGTH = 30.0, 4.0  # T: a 120 x 30 bar over a 30 x 90 stem
 FIXED_GOAL = np.array([256.0, 256.0, np.pi / 4])
 K_P, K_V = 100.0, 20.0
+WALL_RADIUS = 2.0
+INNER = (5.0 + WALL_RADIUS, 506.0 - WALL_RADIUS)  # the walls' inner faces
 ACTION_SCALE = 100.0
 POS_TOL, ANGLE_TOL, COVERAGE_TOL = 20.0, np.pi / 9, 0.95
 
@@ -46,6 +50,24 @@ def tee_world(x: float, y: float, angle: float) -> list[np.ndarray]:
     return [np.asarray(p) @ R.T + (x, y) for p in tee_polygons()]
 
 
+@functools.cache
+def _outline_body() -> np.ndarray:
+    """The T's outline (the union of its two boxes), counter-clockwise, body coordinates."""
+    from shapely.geometry import Polygon
+    from shapely.geometry.polygon import orient
+    from shapely.ops import unary_union
+
+    union = orient(unary_union([Polygon(p) for p in tee_polygons()]), sign=1.0)
+    return np.asarray(union.exterior.coords)[:-1]
+
+
+def tee_outline(x: float, y: float, angle: float) -> np.ndarray:
+    """The T's 8 outer vertices at a pose, counter-clockwise: its outer faces, shoulders
+    included, are the edges between consecutive vertices (inner edges are not among them)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return _outline_body() @ np.array([[c, -s], [s, c]]).T + (x, y)
+
+
 def coverage(block_pose, goal_pose=FIXED_GOAL) -> float:
     """Intersection area of the block with the goal T over the goal's area."""
     from shapely.geometry import Polygon
@@ -59,10 +81,17 @@ def coverage(block_pose, goal_pose=FIXED_GOAL) -> float:
 class PushTEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, image_size: int = 64, task: str = "pusht", draw_goal: bool = True):
+    def __init__(
+        self,
+        image_size: int = 64,
+        task: str = "pusht",
+        draw_goal: bool = True,
+        render_pixels: bool = True,
+    ):
         if task not in ("pusht", "pusht-fixed"):
             raise ValueError(f"task must be 'pusht' or 'pusht-fixed', got {task!r}")
         self.image_size, self.task, self.draw_goal = int(image_size), task, draw_goal
+        self.render_pixels = render_pixels  # False: observations carry blank frames (planning)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         s = self.image_size
         self.observation_space = gym.spaces.Dict(
@@ -73,33 +102,23 @@ class PushTEnv(gym.Env):
         self.goal = np.concatenate([FIXED_GOAL[:2], FIXED_GOAL[:2], FIXED_GOAL[2:]])
 
     def _build(self) -> None:
+        """The benchmark's physics (gym-pusht / DINO-WM / stable-worldmodel), bug for bug:
+        every shape keeps pymunk's default friction 0 (the references set `friction` on
+        the Body, which has no such property), the T's moment of inertia counts the bar
+        twice (3000 for mass 1), and the walls are radius-2 segments."""
         self.space = pymunk.Space()
         self.space.gravity = (0, 0)
         self.space.damping = 0.0  # all velocity lost each second: the block stops unpushed
-        # walls with inner faces at 5 and 506, thick so a squeezed block cannot tunnel out
-        r = 30.0
-        lo, hi = 5 - r, 506 + r
-        walls = [
-            ((lo, lo), (lo, hi)),
-            ((lo, lo), (hi, lo)),
-            ((hi, lo), (hi, hi)),
-            ((lo, hi), (hi, hi)),
-        ]
-        for a, b in walls:
-            seg = pymunk.Segment(self.space.static_body, a, b, r)
-            seg.friction = 1.0
-            self.space.add(seg)
+        corners = [(5, 506), (5, 5), (506, 5), (506, 506)]
+        for a, b in zip(corners, corners[1:] + corners[:1]):
+            self.space.add(pymunk.Segment(self.space.static_body, a, b, WALL_RADIUS))
         self.agent = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        circle = pymunk.Circle(self.agent, AGENT_RADIUS)
-        circle.friction = 1.0
-        self.space.add(self.agent, circle)
-        polys = tee_polygons()
+        self.space.add(self.agent, pymunk.Circle(self.agent, AGENT_RADIUS))
+        bar, stem = tee_polygons()
         mass = 1.0
-        inertia = sum(pymunk.moment_for_poly(mass / 2, p) for p in polys)
+        inertia = 2 * pymunk.moment_for_poly(mass, bar)  # the reference's bar, twice
         self.block = pymunk.Body(mass, inertia)
-        shapes = [pymunk.Poly(self.block, p) for p in polys]
-        for sh in shapes:
-            sh.friction = 1.0
+        shapes = [pymunk.Poly(self.block, p) for p in (bar, stem)]
         self.block.center_of_gravity = tuple(
             (np.asarray(shapes[0].center_of_gravity) + shapes[1].center_of_gravity) / 2
         )
@@ -122,12 +141,9 @@ class PushTEnv(gym.Env):
         )
 
     def set_state(self, state) -> None:
-        state = np.asarray(state, np.float64).reshape(-1)
-        if state.shape not in ((5,), (7,)) or not np.all(np.isfinite(state)):
-            raise ValueError(
-                f"Push-T state must be 7 finite numbers (agent xy, block xy, "
-                f"angle, agent velocity), got {state!r}"
-            )
+        state = checked_state(
+            state, (5, 7), "Push-T", "state (agent xy, block xy, angle, agent velocity)"
+        )
         self._build()  # a fresh space: no contact memory from before
         self.agent.position = tuple(state[:2])
         self.agent.velocity = tuple(state[5:7]) if len(state) == 7 else (0, 0)
@@ -138,10 +154,8 @@ class PushTEnv(gym.Env):
 
     def set_goal_state(self, state) -> None:
         """Goal = agent xy, block xy, block angle of a (later) state."""
-        state = np.asarray(state, np.float64).reshape(-1)
-        if state.shape[0] < 5:
-            raise ValueError(f"Push-T goal state needs 5 numbers, got {state!r}")
-        self.goal = state[:5].copy()
+        state = checked_state(state, (5, 7), "Push-T", "goal state")
+        self.goal = state[:5]
 
     def is_success(self) -> bool:
         s = self.get_state()
@@ -222,7 +236,7 @@ class PushTEnv(gym.Env):
         b = self.block
         pts = np.concatenate(tee_world(b.position.x, b.position.y, b.angle))
         lo, hi = pts.min(0), pts.max(0)
-        shift = np.maximum(5.0 - lo, 0) - np.maximum(hi - 506.0, 0)
+        shift = np.maximum(INNER[0] - lo, 0) - np.maximum(hi - INNER[1], 0)
         if shift.any():
             b.position = tuple(np.asarray(b.position) + shift)
             b.velocity = (0.0, 0.0)
@@ -247,7 +261,9 @@ class PushTEnv(gym.Env):
 
     def _obs(self) -> dict:
         s = self.get_state()
-        return {"pixels": self.render(), "proprio": s[[0, 1, 5, 6]].astype(np.float32)}
+        S = self.image_size
+        px = self.render() if self.render_pixels else np.zeros((S, S, 3), np.uint8)
+        return {"pixels": px, "proprio": s[[0, 1, 5, 6]].astype(np.float32)}
 
     def _info(self) -> dict:
         return {"success": self.is_success(), "state": self.get_state()}
@@ -263,9 +279,10 @@ def weak_action(env: PushTEnv, rng: np.random.Generator, waypoint: np.ndarray) -
     return np.clip(delta + rng.normal(0, 0.1, 2), -1, 1)
 
 
-class GoalPusher:
-    """Goal-directed pushes: pick a contact point on the T's edge, approach it from
-    outside, push through it toward a sampled pose."""
+class EdgePusher:
+    """Goal-directed pushes toward random poses: pick a contact point on an outer face of
+    the T (the edges of the union of its two boxes, shoulders included, by length),
+    approach it from outside, push through it along the inward normal."""
 
     def __init__(self, env: PushTEnv, rng: np.random.Generator):
         self.env, self.rng = env, rng
@@ -273,20 +290,14 @@ class GoalPusher:
 
     def new_push(self) -> None:
         env, rng = self.env, self.rng
-        polys = tee_world(*env.get_state()[2:5])
-        poly = polys[rng.integers(2)]
-        i = rng.integers(4)
-        t = rng.uniform(0.2, 0.8)
-        a, b = poly[i], poly[(i + 1) % 4]
-        edge = b - a
-        normal = np.array([edge[1], -edge[0]]) / (np.linalg.norm(edge) + 1e-9)
-        mid = a + t * edge
-        centre = np.mean(np.concatenate(polys), 0)
-        if np.dot(mid - centre, normal) < 0:
-            normal = -normal  # outward
-        self.contact = mid
-        self.approach = mid + normal * (AGENT_RADIUS + 25)
-        self.direction = -normal  # push inward, through the contact point
+        outline = tee_outline(*env.get_state()[2:5])
+        edges = np.roll(outline, -1, axis=0) - outline
+        lengths = np.linalg.norm(edges, axis=1)
+        i = rng.choice(len(edges), p=lengths / lengths.sum())
+        inward = np.array([-edges[i][1], edges[i][0]]) / lengths[i]  # the outline is CCW
+        self.contact = outline[i] + rng.uniform(0.2, 0.8) * edges[i]
+        self.approach = self.contact - inward * (AGENT_RADIUS + 25)
+        self.direction = inward  # push inward, through the contact point
         self.phase, self.steps = "approach", 0
         self.push_len = rng.uniform(30, 90)
 
@@ -306,39 +317,59 @@ class GoalPusher:
         return np.clip((goal - pos) / ACTION_SCALE + self.rng.normal(0, 0.05, 2), -1, 1)
 
 
+class WeakPusher:
+    """Random pushes kept near the block: a random point near it, held for 3-7 steps."""
+
+    def __init__(self, env: PushTEnv, rng: np.random.Generator):
+        self.env, self.rng, self.waypoint, self.hold = env, rng, None, 0
+
+    def __call__(self) -> np.ndarray:
+        if self.hold <= 0:
+            centre = _block_cog(self.env) + self.rng.normal(0, 50, 2)
+            self.waypoint = np.clip(centre, 40, BOARD - 40)
+            self.hold = int(self.rng.integers(3, 8))
+        self.hold -= 1
+        return weak_action(self.env, self.rng, self.waypoint)
+
+
+POLICIES = ("expert", "mixed", "weak", "edges")
+
+
 def collect_episode(
-    env: PushTEnv,
-    rng: np.random.Generator,
-    max_steps: int = 200,
-    goal_directed_fraction: float = 0.5,
+    env: PushTEnv, rng: np.random.Generator, max_steps: int = 300, policy: str = "expert"
 ) -> dict:
-    """One episode of the weak collector or (with probability goal_directed_fraction)
-    the goal-directed one; `collector` records which (0 weak, 1 goal-directed)."""
+    """One episode. `expert` (default): the fixed-goal expert pushes the T to the drawn
+    goal pose and the episode ends once coverage exceeds 0.95 (as DINO-WM's demos do);
+    `weak`: random pushes near the block; `edges`: pushes through outer faces toward
+    random poses; `mixed`: weak or edges, half each. `collector` records which
+    (0 weak, 1 edges, 2 expert); `coverage` the goal coverage of every row."""
+    from .pusht_expert import FixedGoalExpert
+
+    if policy not in POLICIES:
+        raise ValueError(f"Push-T policy must be one of {POLICIES}, got {policy!r}")
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
-    directed = rng.random() < goal_directed_fraction
-    pusher = GoalPusher(env, rng) if directed else None
-    waypoint, hold = None, 0
-    rows: dict[str, list] = {k: [] for k in ("pixels", "action", "proprio", "state")}
+    if policy == "mixed":
+        policy = "edges" if rng.random() < 0.5 else "weak"
+    kinds = {"weak": (0, WeakPusher), "edges": (1, EdgePusher), "expert": (2, FixedGoalExpert)}
+    code, make = kinds[policy]
+    actor = make(env, rng)
+    rows: dict[str, list] = {k: [] for k in ("pixels", "action", "proprio", "state", "coverage")}
 
     def record(o):
         rows["pixels"].append(o["pixels"])
         rows["proprio"].append(o["proprio"])
         rows["state"].append(env.get_state())
+        rows["coverage"].append(np.float32(coverage(env.get_state()[2:5])))
 
     record(obs)
     for _ in range(max_steps):
-        if directed:
-            a = pusher()
-        else:
-            if hold <= 0:  # a random point near the block: pushes it about
-                waypoint = np.clip(_block_cog(env) + rng.normal(0, 50, 2), 40, BOARD - 40)
-                hold = int(rng.integers(3, 8))
-            hold -= 1
-            a = weak_action(env, rng, waypoint)
-        rows["action"].append(a.astype(np.float32))
+        if policy == "expert" and rows["coverage"][-1] > COVERAGE_TOL:
+            break
+        a = np.asarray(actor(), np.float32)  # step with exactly what is recorded
+        rows["action"].append(a)
         obs, *_ = env.step(a)
         record(obs)
     rows["action"].append(np.full(2, np.nan, np.float32))
     out = {k: np.stack(v) for k, v in rows.items()}
-    out["collector"] = np.full(len(out["action"]), int(directed), np.int8)
+    out["collector"] = np.full(len(out["action"]), code, np.int8)
     return out

@@ -5,9 +5,14 @@ velocities, target x, target y]. Success: every joint within 0.05 rad of the
 goal pose, comparing angle differences wrapped to (-pi, pi]: the shoulder is
 unbounded (q and q + 2 pi are the same pose and the same picture).
 
+The target is invisible by default, as stable-worldmodel renders Reacher (drawn,
+it would be a per-episode distractor the goal frame does not need);
+`draw_target=True` shows it. Success is checked after every physics substep of
+the action repeat, so an arm that passes through the goal pose counts.
+
 Rendering for speed on a CPU (`fast_render=True`, the default): no shadows, no
-multisampling and no floor reflection. The picture keeps every body and the
-target; edges are aliased and the arm casts no shadow on the floor.
+multisampling and no floor reflection. Edges are aliased and the arm casts no
+shadow on the floor.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action, step_result, wrap_angle  # noqa: E402
+from .checks import checked_action, checked_state, step_result, wrap_angle  # noqa: E402
 
 LINK = 0.12  # both links (body offsets in reacher.xml)
 TOLERANCE = 0.05  # rad, per joint
@@ -36,6 +41,7 @@ class ReacherEnv(gym.Env):
         action_repeat: int = 2,
         fast_render: bool = True,
         render_pixels: bool = True,
+        draw_target: bool = False,
     ):
         from dm_control import suite
 
@@ -48,6 +54,8 @@ class ReacherEnv(gym.Env):
             q = self.physics.model.vis.quality
             q.shadowsize, q.offsamples = 0, 0
             self.physics.model.mat_reflectance[:] = 0
+        if not draw_target:
+            self.physics.named.model.geom_rgba["target", 3] = 0.0
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         s = self.image_size
         self.observation_space = gym.spaces.Dict(
@@ -63,11 +71,7 @@ class ReacherEnv(gym.Env):
         return np.concatenate([p.data.qpos, p.data.qvel, tgt]).astype(np.float32)
 
     def set_state(self, state) -> None:
-        state = np.asarray(state, np.float64).reshape(-1)
-        if state.shape != (6,) or not np.all(np.isfinite(state)):
-            raise ValueError(
-                f"Reacher state must be 6 finite numbers (qpos, qvel, target xy), got {state!r}"
-            )
+        state = checked_state(state, (6,), "Reacher", "state (qpos, qvel, target xy)")
         p = self.physics
         with p.reset_context():
             p.data.qpos[:] = state[:2]
@@ -76,11 +80,9 @@ class ReacherEnv(gym.Env):
             p.named.model.geom_pos["target", "y"] = state[5]
 
     def set_goal_state(self, state) -> None:
-        """The goal of `qpos_match`: the joint angles of a later state."""
-        state = np.asarray(state, np.float64).reshape(-1)
-        if state.shape[0] < 2:
-            raise ValueError(f"Reacher goal state needs at least qpos (2), got {state!r}")
-        self.goal_qpos = state[:2].copy()
+        """The goal of `qpos_match`: the joint angles of a later state (qpos, or a full state)."""
+        state = checked_state(state, (2, 6), "Reacher", "goal state (qpos, or a full state)")
+        self.goal_qpos = state[:2]
 
     def is_success(self) -> bool:
         return bool(np.all(np.abs(wrap_angle(self.physics.data.qpos - self.goal_qpos)) < TOLERANCE))
@@ -106,10 +108,12 @@ class ReacherEnv(gym.Env):
     def step(self, action):
         a = checked_action(action, 2, "Reacher")
         p = self.physics
-        for _ in range(self.action_repeat):
+        success = False
+        for _ in range(self.action_repeat * self._substeps):  # the goal test on every substep
             p.set_control(a)
-            p.step(self._substeps)
-        return step_result(self._obs(), self.is_success(), self.get_state())
+            p.step()
+            success = success or self.is_success()
+        return step_result(self._obs(), success, self.get_state())
 
     def render(self) -> np.ndarray:
         return self.physics.render(self.image_size, self.image_size, camera_id=0)
@@ -172,22 +176,40 @@ def random_reachable_point(rng: np.random.Generator) -> np.ndarray:
     return np.array([r * np.cos(th), r * np.sin(th)])
 
 
-def collect_episode(env: ReacherEnv, rng: np.random.Generator, max_steps: int = 200) -> dict:
-    """Noisy IK+PD play: the env's target first, then a new internal target every 30-50 steps."""
+POLICIES = ("expert", "random")
+
+
+def collect_episode(
+    env: ReacherEnv, rng: np.random.Generator, max_steps: int = 200, policy: str = "expert"
+) -> dict:
+    """`expert`: noisy IK+PD play, the env's target first, then a new internal target every
+    30-50 steps. `random`: uniform actions in [-1, 1]^2 (LeWM evaluates Reacher on starts
+    and goals of such data)."""
+    if policy not in POLICIES:
+        raise ValueError(f"Reacher policy must be one of {POLICIES}, got {policy!r}")
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     expert = ReacherExpert(env, rng)
     expert.aim_at_point(env.target())
     next_switch = int(rng.integers(30, 51))
-    rows: dict[str, list] = {k: [] for k in ("pixels", "action", "proprio", "state", "target")}
+    names = ("pixels", "action", "proprio", "state", "qpos", "qvel", "target")
+    rows: dict[str, list] = {k: [] for k in names}
 
     def record(o):
+        p = env.physics
         rows["pixels"].append(o["pixels"])
         rows["proprio"].append(o["proprio"])
         rows["state"].append(env.get_state())
+        rows["qpos"].append(p.data.qpos.astype(np.float32))
+        rows["qvel"].append(p.data.qvel.astype(np.float32))
         rows["target"].append(env.target().astype(np.float32))
 
     record(obs)
     for t in range(max_steps):
+        if policy == "random":
+            rows["action"].append(rng.uniform(-1.0, 1.0, 2).astype(np.float32))
+            obs, *_ = env.step(rows["action"][-1])
+            record(obs)
+            continue
         if t == next_switch:
             expert.aim_at_point(random_reachable_point(rng))
             next_switch += int(rng.integers(30, 51))

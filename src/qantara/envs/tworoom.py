@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from .checks import checked_action
+from .checks import checked_action, checked_state
 
 WORLD = 224.0  # board side, in TwoRoom-v1's units (pixels of its 224 px canvas)
 
@@ -168,20 +168,13 @@ class TwoRoomEnv(gym.Env):
         truncated = self.steps >= self.max_episode_steps and not success
         return self._obs(), float(success), success, truncated, self._info()
 
-    @staticmethod
-    def _xy(state, what: str) -> np.ndarray:
-        state = np.asarray(state, dtype=np.float64).reshape(-1)
-        if state.shape != (2,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"Two-Room {what} must be a finite (x, y), got {state!r}")
-        return state.copy()
-
     def set_state(self, state) -> None:
         """Place the agent at `state` = (x, y)."""
-        self.pos = self._xy(state, "state")
+        self.pos = checked_state(state, (2,), "Two-Room", "state (x, y)")
 
     def set_goal_state(self, state) -> None:
         """The goal of a goal-conditioned episode: the agent position of a later state."""
-        self.target = self._xy(state, "goal state")
+        self.target = checked_state(state, (2,), "Two-Room", "goal state (x, y)")
 
     def get_state(self) -> np.ndarray:
         return self.pos.astype(np.float32)
