@@ -65,8 +65,9 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
     D, A = cfg.predictor.latent_dim, cfg.predictor.action_dim
     z1 = torch.randn(episodes, 1, D)
     a1 = torch.zeros(episodes, 0, A)
-    z2 = torch.randn(episodes, 2, D)
-    a2 = torch.randn(episodes, 1, A)
+    h = plan.history  # BC and video-inverse read the training window's 3 clean latents
+    z2 = torch.randn(episodes, h, D)
+    a2 = torch.randn(episodes, h - 1, A)
     goal = torch.randn(episodes, D)
     out = {
         "preset": name,

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -474,3 +476,23 @@ def test_latency_is_per_step_at_batch_one_after_a_warm_up(monkeypatch):
     per_step = [(100 + k) / 25 for k in range(1, 6)]
     np.testing.assert_allclose(r["latency_ms_per_step_episodes"], per_step)
     assert r["latency_ms_per_step"] == pytest.approx(np.median(per_step))
+
+
+@pytest.mark.parametrize(
+    "folder", sorted(p.name for p in (Path(__file__).parents[1] / "checkpoints").iterdir())
+)
+def test_shipped_checkpoints_load_and_act_with_every_paradigm(folder):
+    from qantara import checkpoint, envs
+
+    path = Path(__file__).parents[1] / "checkpoints" / folder
+    model, cfg, norm, doc = checkpoint.load(path)
+    env = envs.make(doc["meta"]["dataset_attrs"]["env"], image_size=cfg.encoder.image_size)
+    obs, _ = env.reset(seed=0)
+    px = obs["pixels"][None]
+    for name in PARADIGMS:
+        cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 16, 4, 1
+        pol = Policy(model, cfg, norm, name, env.action_space.low, env.action_space.high)
+        pol.reset(1)
+        a = pol.act(px, px)
+        assert a.shape == (1, env.action_space.shape[0]) and np.isfinite(a).all()
+        assert (a >= env.action_space.low).all() and (a <= env.action_space.high).all()
