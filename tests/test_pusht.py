@@ -13,31 +13,28 @@ from .conftest import replay_hit_rate, same_bytes
 @pytest.fixture(scope="module")
 def pusht_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("pusht") / "pusht.h5"
+    return _mixed(path, workers=1)
+
+
+def _mixed(path, workers):
+    """8 episodes of the weak and edge collectors, half each."""
+    kw = {"policy": "mixed"}
     collect(
         "pusht",
         8,
         path,
         seed=4,
-        workers=1,
+        workers=workers,
         max_steps=100,
         progress=False,
-        collector_kwargs={"policy": "mixed"},
+        collector_kwargs=kw,
     )
     return path
 
 
 def test_same_seed_same_bytes(pusht_file, tmp_path):
     again = tmp_path / "again.h5"
-    collect(
-        "pusht",
-        8,
-        again,
-        seed=4,
-        workers=2,
-        max_steps=100,
-        progress=False,
-        collector_kwargs={"policy": "mixed"},
-    )
+    _mixed(again, workers=2)
     assert same_bytes(pusht_file, again)
     with h5py.File(pusht_file) as f:
         assert set(f["collector"][()]) == {0, 1}  # both collectors are in the mix

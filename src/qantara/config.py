@@ -78,20 +78,12 @@ class PlanConfig:
 
     def validate(self, num_frames: int) -> None:
         """Every value in range, by name; `history` must fit the training window."""
-        for name, kind in (
-            ("horizon", int),
-            ("candidates", int),
-            ("elites", int),
-            ("iterations", int),
-            ("state_steps", int),
-            ("action_steps", int),
-            ("history", int),
-            ("max_rows", int),
-        ):
+        counts = ("horizon", "candidates", "elites", "iterations", "state_steps", "action_steps")
+        for name in (*counts, "history", "max_rows"):
             v = getattr(self, name)
-            if v is None and name == "iterations":
+            if v is None and name == "iterations":  # the env's default, resolved at load
                 continue
-            if not isinstance(v, kind) or isinstance(v, bool) or v < 1:
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"plan.{name} must be an integer >= 1, got {v!r}")
         if not isinstance(self.init_std, int | float) or not self.init_std > 0:
             raise ValueError(f"plan.init_std must be a number > 0, got {self.init_std!r}")

@@ -36,8 +36,8 @@ class Paradigm:
     name = ""
     needs_goal = False
     # whether the context cache saves work: CEM reuses it across K steps, the horizon
-    # and every candidate; BC re-reads a 2-frame context twice (equal token work, plus
-    # a call), video-inverse three times (10 vs 12 token passes): measured slower
+    # and every candidate; BC re-reads its 3-latent context twice and video-inverse three
+    # times, too few for the cache's extra call to pay: measured slower or equal
     cache_pays = True
     # CEM's calls carry hundreds of rows, where bf16 matmuls win on AMX CPUs; BC and
     # video-inverse calls carry one row per episode, measured slower in bf16 on a CPU
@@ -81,9 +81,10 @@ class Paradigm:
         """N(0, I) of shape (E, *shape) drawn for every episode, the given rows kept."""
         return torch.randn(E, *shape, generator=g)[rows.cpu()].to(rows.device)
 
-    def state_source_noise(self, g, E: int, rows, *shape) -> torch.Tensor | None:
-        """The Gaussian tau_z = 0 state sources when the bridge is off (None with it)."""
-        return None if self.bridge else self.noise(g, E, rows, *shape)
+    def state_source_noise(self, g, E: int, rows, *shape, like) -> torch.Tensor | None:
+        """The Gaussian tau_z = 0 state sources when the bridge is off (None with it), in
+        the dtype and on the device of `like`."""
+        return None if self.bridge else self.noise(g, E, rows, *shape).to(like)
 
 
 class CEMPlanning(Paradigm):
@@ -114,7 +115,7 @@ class CEMPlanning(Paradigm):
         def sample(_shape, generator):  # per iteration: xi, (sources), then the candidates
             nonlocal xi_all, src_all
             xi_all = self.noise(generator, E_all, rows, N, H, max(K - 1, 0), D).to(z)
-            src_all = self.state_source_noise(generator, E_all, rows, N, H, D)
+            src_all = self.state_source_noise(generator, E_all, rows, N, H, D, like=z)
             return self.noise(generator, E_all, rows, N, H, A)
 
         def cost(cand):  # (E, N, H, A) -> (E, N)
@@ -125,7 +126,7 @@ class CEMPlanning(Paradigm):
                 xi = xi_all[e0:e1].reshape(-1, H, max(K - 1, 0), D).permute(1, 2, 0, 3)
                 src = None
                 if src_all is not None:
-                    src = src_all[e0:e1].to(z).reshape(-1, H, D).transpose(0, 1)
+                    src = src_all[e0:e1].reshape(-1, H, D).transpose(0, 1)
                 z_h = rollout(
                     pred,
                     z[idx],
@@ -168,16 +169,9 @@ class BehaviourCloning(GoalBlind):
     def _tokens(self, z, a, z_goal, g, rows):
         E, A, D = z.shape[0], self.predictor.cfg.action_dim, z.shape[-1]
         noise = self.noise(g, E, rows, A).to(z)
-        source = self.state_source_noise(g, E, rows, D)
+        source = self.state_source_noise(g, E, rows, D, like=z)
         ctx = self.context(z[rows], a[rows])
-        acts = bc_actions(
-            self.predictor,
-            ctx,
-            self.plan.action_steps,
-            noise,
-            self.bridge,
-            None if source is None else source.to(z),
-        )
+        acts = bc_actions(self.predictor, ctx, self.plan.action_steps, noise, self.bridge, source)
         return acts[:, None]
 
 
@@ -188,7 +182,7 @@ class VideoInverse(GoalBlind):
         E, A, D = z.shape[0], self.predictor.cfg.action_dim, z.shape[-1]
         noise = self.noise(g, E, rows, A).to(z)
         video_noise = self.noise(g, E, rows, A).to(z)
-        source = self.state_source_noise(g, E, rows, D)
+        source = self.state_source_noise(g, E, rows, D, like=z)
         acts, _ = video_inverse_actions(
             self.predictor,
             self.context(z[rows], a[rows]),
@@ -196,7 +190,7 @@ class VideoInverse(GoalBlind):
             noise,
             video_noise,
             self.bridge,
-            None if source is None else source.to(z),
+            source,
         )
         return acts[:, None]
 
