@@ -4,10 +4,11 @@ noisy) and writing a result file."""
 from __future__ import annotations
 
 import json
-import os
 import statistics
 import time
 from pathlib import Path
+
+from qantara import atomic
 
 
 def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
@@ -25,7 +26,5 @@ def write_result(path, doc: dict) -> None:
     """Write `doc` as JSON (atomically: a killed run leaves the old file) and print it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=2))
-    os.replace(tmp, path)
+    atomic.write_json(path, doc)
     print(json.dumps(doc, indent=2))

@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file, save_file
 
+from . import atomic
 from .config import Config
 from .data.clips import Normaliser
 
@@ -67,9 +68,9 @@ def save(
 ) -> Path:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    atomic.remove_stale(run_dir)  # what a writer killed earlier left behind
     name = f"step_{step:07d}"
     tmp = run_dir / f".{name}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     save_file(state, tmp / "model.safetensors")
@@ -85,12 +86,13 @@ def save(
         "meta": meta or {},
     }
     (tmp / "config.json").write_text(json.dumps(doc, indent=1))
+    for f in tmp.iterdir():  # on disk before the folder is published
+        with open(f, "rb+") as fh:
+            os.fsync(fh.fileno())
     final = run_dir / name
     shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    latest_tmp = run_dir / ".latest.tmp"
-    latest_tmp.write_text(name)
-    os.replace(latest_tmp, run_dir / "latest")
+    atomic.commit(tmp, final)
+    atomic.write_text(run_dir / "latest", name)
     old = sorted(p for p in run_dir.glob("step_*") if p.is_dir() and p.name != name)
     for p in old[: -(keep - 1)] if keep > 1 else old:
         shutil.rmtree(p, ignore_errors=True)

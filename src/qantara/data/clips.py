@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 import torch
 
+from .. import atomic
 from .hdf5 import DatasetError, validate
 
 NORMALISED = ("action", "proprio", "state")
@@ -141,9 +142,7 @@ class ClipDataset(torch.utils.data.Dataset):
         if sp.exists() and sp.stat().st_mtime >= self.path.stat().st_mtime:
             return Normaliser.from_json(json.loads(sp.read_text()))
         norm = Normaliser.fit(columns)
-        tmp = sp.with_name(f".{sp.name}.tmp-{os.getpid()}")
-        tmp.write_text(json.dumps(norm.to_json(), indent=1))
-        os.replace(tmp, sp)
+        atomic.write_json(sp, norm.to_json(), indent=1)
         return norm
 
     def __len__(self) -> int:

@@ -16,6 +16,8 @@ import h5py
 import hdf5plugin
 import numpy as np
 
+from .. import atomic
+
 PER_EPISODE = ("ep_len", "ep_offset")
 # columns the project reads as numbers: anything else in them is a dataset error
 NUMERIC = ("action", "proprio", "state", "qpos", "qvel", "ep_idx", "step_idx", "rendered")
@@ -38,7 +40,7 @@ class EpisodeWriter:
 
     def __init__(self, path: str | os.PathLike, attrs: dict | None = None, chunk_rows: int = 64):
         self.path = Path(path)
-        self.tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self.tmp = atomic.temp_path(self.path)
         self.attrs = attrs or {}
         self.chunk_rows = chunk_rows
         self.f: h5py.File | None = None
@@ -49,6 +51,7 @@ class EpisodeWriter:
 
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic.remove_stale(self.path.parent, self.path.name)  # a killed writer's leftovers
         self.f = h5py.File(self.tmp, "w", track_order=True)
         for k, v in self.attrs.items():
             self.f.attrs[k] = v
@@ -133,7 +136,7 @@ class EpisodeWriter:
                 )
             self.f.close()
             if exc_type is None:
-                os.replace(self.tmp, self.path)
+                atomic.commit(self.tmp, self.path)
         finally:
             if self.tmp.exists():
                 self.tmp.unlink()

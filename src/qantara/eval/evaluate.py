@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .. import checkpoint, envs
+from .. import atomic, checkpoint, envs
 from ..infer.policy import PARADIGMS, Policy
 from .protocol import load_eval_data, measure_latency, run_episodes
 
@@ -196,7 +195,5 @@ def markdown_table(result: dict) -> str:
 def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, path)
-    path.with_suffix(".md").write_text(markdown_table(result) + "\n")
+    atomic.write_json(path, result)
+    atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")

@@ -8,6 +8,7 @@ uninterrupted one and N ranks compute the same update as one process.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 import time
@@ -18,7 +19,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
-from .. import checkpoint
+from .. import atomic, checkpoint
 from ..config import Config, config_differences
 from ..data.clips import ClipDataset
 from ..model.layers import aux_group
@@ -56,12 +57,9 @@ def _truncate_metrics(path: Path, step: int) -> None:
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     keep = rows[:1] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        csv.writer(f).writerows(keep)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    buf = io.StringIO(newline="")
+    csv.writer(buf).writerows(keep)
+    atomic.write_text(path, buf.getvalue())
 
 
 def _all_ranks_agree(ok: bool, world: int) -> bool:
@@ -251,6 +249,7 @@ def train(
     writer = tb = None
     if rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
+        atomic.remove_stale(out_dir)  # temporary files of a run killed mid-write
         new_file = not metrics_path.exists() or start == 0
         if start == 0 and metrics_path.exists():
             metrics_path.unlink()

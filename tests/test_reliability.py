@@ -1,0 +1,80 @@
+"""Nothing is lost to a kill: atomic writes, stale temporaries cleared, no unpickling."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from qantara import atomic
+from qantara.data.collect import collect
+
+SRC = Path(__file__).parents[1] / "src" / "qantara"
+
+
+def test_the_package_never_unpickles():
+    pattern = re.compile(r"torch\.load|\bpickle\b|allow_pickle\s*=\s*True|cloudpickle|joblib")
+    hits = [
+        f"{p.relative_to(SRC)}:{i}: {line.strip()}"
+        for p in SRC.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if pattern.search(line)
+    ]
+    assert not hits, hits
+
+
+def test_a_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "r.json"
+    atomic.write_json(path, {"v": 1})
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(atomic.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        atomic.write_json(path, {"v": 2})
+    assert json.loads(path.read_text()) == {"v": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]  # no temporary left
+
+
+def test_a_killed_collection_leaves_no_file_and_the_next_one_cleans_up(tmp_path):
+    path = tmp_path / "d.h5"
+    code = (
+        "from qantara.data.collect import collect; "
+        f"collect('tworoom', 100000, {str(path)!r}, workers=1, progress=False)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".d.h5.tmp*")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(0.5)  # mid-collection
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not path.exists()
+    assert list(tmp_path.glob(".d.h5.tmp*"))  # what the kill left
+    collect("tworoom", 2, path, workers=1, progress=False)
+    assert path.exists() and not list(tmp_path.glob(".d.h5.tmp*"))
+
+
+def test_a_killed_checkpoint_write_is_cleared_by_the_next_save(tworoom_file, tmp_path):
+    from qantara import checkpoint
+    from qantara.train.loop import train
+
+    from .conftest import tiny_config
+
+    cfg = tiny_config()
+    cfg.train.steps = 6
+    run = tmp_path / "run"
+    train(tworoom_file, cfg, run, progress=False, stop_after=5)
+    (run / ".step_0000010.tmp").mkdir()  # as a kill during a checkpoint write leaves it
+    (run / ".step_0000010.tmp" / "model.safetensors").write_bytes(b"half")
+    (run / ".latest.tmp-123").write_text("step_0000010")
+    checkpoint.load(run)  # the last complete checkpoint is unaffected
+    train(tworoom_file, cfg, run, progress=False, resume=True)
+    assert not [p for p in run.iterdir() if ".tmp" in p.name]
+    assert (run / "latest").read_text() == "step_0000006"
