@@ -103,8 +103,20 @@ def reacher_stats(f) -> dict:
 
 
 def tworoom_stats(f) -> dict:
+    from qantara.envs.tworoom import TwoRoomLayout
+
     reached, off, ep_len = f["reached"][()], f["ep_offset"][()], f["ep_len"][()]
-    return {"episodes_arriving": float(reached[off + ep_len - 1].mean())}
+    # the expert's noise alone, without walls: the fraction of 25-step walks along a fixed
+    # unit direction that end within the success radius of their start
+    L, rng = TwoRoomLayout(), np.random.default_rng(0)
+    steps = np.clip(np.array([1.0, 0.0]) + rng.normal(0.0, 2.0, (20000, GOAL, 2)), -1, 1)
+    walk = L.speed * steps.sum(1)
+    return {
+        "episodes_arriving": float(reached[off + ep_len - 1].mean()),
+        "free_space_walks_ending_within_16_of_their_start": float(
+            np.mean(np.linalg.norm(walk, axis=1) < L.success_radius)
+        ),
+    }
 
 
 def lengths(f) -> dict:
