@@ -78,3 +78,34 @@ def test_a_killed_checkpoint_write_is_cleared_by_the_next_save(tworoom_file, tmp
     train(tworoom_file, cfg, run, progress=False, resume=True)
     assert not [p for p in run.iterdir() if ".tmp" in p.name]
     assert (run / "latest").read_text() == "step_0000006"
+
+
+def test_a_nan_in_a_batch_stops_training_naming_the_step(tworoom_file, tmp_path, monkeypatch):
+    import torch
+
+    from qantara import checkpoint
+    from qantara.data.clips import ClipDataset
+    from qantara.train.loop import TrainingDiverged, train
+
+    from .conftest import tiny_config
+
+    cfg = tiny_config()
+    cfg.train.steps, cfg.train.ckpt_every = 10, 2
+    real, calls = ClipDataset.batch, {"n": 0}
+
+    def poisoned(self, index):
+        out = real(self, index)
+        calls["n"] += 1
+        if calls["n"] == 4:  # step 3
+            out["action"][0, 0, 0] = torch.nan
+        return out
+
+    monkeypatch.setattr(ClipDataset, "batch", poisoned)
+    with pytest.raises(TrainingDiverged, match="loss became nan at step 3"):
+        train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    model, *_ = checkpoint.load(tmp_path / "run")  # the step-2 checkpoint, finite
+    assert (tmp_path / "run" / "latest").read_text() == "step_0000002"
+    assert all(torch.isfinite(p).all() for p in model.parameters())
+    monkeypatch.setattr(ClipDataset, "batch", real)
+    train(tworoom_file, cfg, tmp_path / "run", progress=False, resume=True)  # and resumable
+    assert (tmp_path / "run" / "latest").read_text() == "step_0000010"
