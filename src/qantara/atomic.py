@@ -27,11 +27,12 @@ def fsync_dir(folder: str | os.PathLike) -> None:
 
 
 def commit(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
-    """Rename a finished temporary file or folder over `path`, durably."""
+    """Rename a finished temporary file or folder over `path`, durably: the file (or every
+    file of the folder) reaches the disk before the rename publishes it."""
     tmp, path = Path(tmp), Path(path)
-    if tmp.is_file():
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
+    for f in [tmp] if tmp.is_file() else [p for p in tmp.iterdir() if p.is_file()]:
+        with open(f, "rb+") as fh:
+            os.fsync(fh.fileno())
     os.replace(tmp, path)
     fsync_dir(path.parent)
 
@@ -41,12 +42,8 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path(path)
     try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        fsync_dir(path.parent)
+        tmp.write_bytes(data)
+        commit(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
 

@@ -86,9 +86,6 @@ def save(
         "meta": meta or {},
     }
     (tmp / "config.json").write_text(json.dumps(doc, indent=1))
-    for f in tmp.iterdir():  # on disk before the folder is published
-        with open(f, "rb+") as fh:
-            os.fsync(fh.fileno())
     final = run_dir / name
     shutil.rmtree(final, ignore_errors=True)
     atomic.commit(tmp, final)

@@ -249,7 +249,6 @@ def train(
     writer = tb = None
     if rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
-        atomic.remove_stale(out_dir)  # temporary files of a run killed mid-write
         new_file = not metrics_path.exists() or start == 0
         if start == 0 and metrics_path.exists():
             metrics_path.unlink()
