@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from qantara.data.clips import Normaliser
 from qantara.eval import protocol
 from qantara.eval.protocol import run_episodes, sample_starts
 from qantara.infer.cem import cem
@@ -18,6 +17,7 @@ from qantara.infer.rollout import (
     video_inverse_actions,
 )
 from qantara.model.world_model import WorldModel
+from qantara.normaliser import Normaliser
 
 from .conftest import randomise_zero_init, tiny_config
 

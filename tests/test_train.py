@@ -139,8 +139,8 @@ def test_two_process_gloo_step_matches_one_process(tworoom_file, tmp_path):
 
 
 def test_loaded_checkpoint_takes_the_plan_defaults_of_its_env(tmp_path):
-    from qantara.data.clips import Normaliser
     from qantara.model.world_model import WorldModel
+    from qantara.normaliser import Normaliser
 
     cfg = tiny_config()
     cfg.plan.iterations = None

@@ -5,6 +5,7 @@ import pytest
 from qantara import envs
 from qantara.data.collect import collect
 from qantara.envs.tworoom import WORLD, TwoRoomEnv, is_free, move
+from qantara.errors import ConfigError
 
 from .conftest import replay_hit_rate, same_bytes
 
@@ -13,7 +14,7 @@ def test_registry_makes_tworoom_and_rejects_unknown():
     env = envs.make("tworoom", image_size=224)
     obs, _ = env.reset(seed=0)
     assert obs["pixels"].shape == (224, 224, 3) and obs["pixels"].dtype == np.uint8
-    with pytest.raises(KeyError, match="unknown environment"):
+    with pytest.raises(ConfigError, match="unknown environment"):
         envs.make("nope")
 
 

@@ -8,6 +8,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from .errors import ConfigError, QantaraError
+
 
 def _write_json(path: str | Path, doc: dict) -> None:
     from .atomic import write_json
@@ -24,7 +26,7 @@ def cmd_collect(args) -> int:
     env_kwargs = {}
     if args.look:
         if args.env != "cube":
-            raise ValueError(f"--look is Cube's option, not {args.env}'s")
+            raise ConfigError(f"--look is Cube's option, not {args.env}'s")
         env_kwargs["look"] = args.look
     stats = collect(
         args.env,
@@ -64,7 +66,7 @@ def cmd_train(args) -> int:
         saved = checkpoint.read_doc(args.out)["config"]
         cfg = Config.from_json(saved)
         if args.preset is not None and args.preset != cfg.preset:
-            raise ValueError(
+            raise ConfigError(
                 f"--resume: {args.out} was trained with --preset {cfg.preset}, not {args.preset}"
             )
     else:
@@ -148,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
     try:
         return args.fn(args)
-    except (ValueError, FileNotFoundError, KeyError, TypeError) as e:
+    except QantaraError as e:  # bad input: one line; anything else is a bug, with traceback
         print(f"qantara {args.cmd}: error: {e}", file=sys.stderr)
         return 2
 

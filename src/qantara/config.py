@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import types
 import typing
 from dataclasses import asdict, dataclass, field
 
+from .errors import ConfigError
 from .model.encoder import EncoderConfig
 from .model.layout import EDGES, PAPER_MODES
 from .model.predictor import PredictorConfig
@@ -29,6 +32,9 @@ class ObjectiveConfig:
     w_sigreg: float = 0.09
     sigreg_projections: int = 1024
     w_decoder: float = 0.0  # >0 trains the visualisation decoder on detached predictions
+
+
+WEIGHTS = ("w_state", "w_action", "w_sigreg", "w_decoder")
 
 
 @dataclass
@@ -84,22 +90,22 @@ class PlanConfig:
             if v is None and name == "iterations":  # the env's default, resolved at load
                 continue
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"plan.{name} must be an integer >= 1, got {v!r}")
+                raise ConfigError(f"plan.{name} must be an integer >= 1, got {v!r}")
         if not isinstance(self.init_std, int | float) or not self.init_std > 0:
-            raise ValueError(f"plan.init_std must be a number > 0, got {self.init_std!r}")
+            raise ConfigError(f"plan.init_std must be a number > 0, got {self.init_std!r}")
         if self.elites > self.candidates:
-            raise ValueError(
+            raise ConfigError(
                 f"plan.elites ({self.elites}) must not exceed plan.candidates ({self.candidates})"
             )
         if self.elites < 2:
-            raise ValueError(f"plan.elites must be >= 2 to refit a std, got {self.elites}")
+            raise ConfigError(f"plan.elites must be >= 2 to refit a std, got {self.elites}")
         if self.history > num_frames - 1:
-            raise ValueError(
+            raise ConfigError(
                 f"plan.history ({self.history}) must be within the training window: at most "
                 f"num_frames - 1 = {num_frames - 1} clean latents before the target block"
             )
         if self.precision not in ("auto", "fp32", "bf16"):
-            raise ValueError(
+            raise ConfigError(
                 f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.precision!r}"
             )
 
@@ -119,42 +125,91 @@ class Config:
     def validate(self) -> Config:
         bad = [m for m in self.objective.modes if m not in EDGES]
         if bad or not self.objective.modes:
-            raise ValueError(
+            raise ConfigError(
                 f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
                 f"got {self.objective.modes}"
             )
         if self.objective.chain not in ("cumprod", "independent"):
-            raise ValueError(
+            raise ConfigError(
                 f"objective.chain must be 'cumprod' or 'independent', got {self.objective.chain!r}"
             )
         if self.predictor.latent_dim != self.encoder.latent_dim:
-            raise ValueError("predictor.latent_dim must equal encoder.latent_dim")
+            raise ConfigError("predictor.latent_dim must equal encoder.latent_dim")
         if self.predictor.action_dim != self.frameskip * self.raw_action_dim:
-            raise ValueError(
+            raise ConfigError(
                 f"predictor.action_dim ({self.predictor.action_dim}) must be "
                 f"frameskip x raw_action_dim = {self.frameskip * self.raw_action_dim}"
             )
-        for name, v in [
-            ("num_frames", self.num_frames),
-            ("frameskip", self.frameskip),
-            ("train.batch_size", self.train.batch_size),
-        ]:
-            if v < 1:
-                raise ValueError(f"{name} must be >= 1, got {v}")
+        self._check_ranges()
         if self.num_frames < 2:
-            raise ValueError(
+            raise ConfigError(
                 f"num_frames must be >= 2 (a context and a target), got {self.num_frames}"
             )
         self.plan.validate(self.num_frames)
         if not 0 <= self.predictor.dropout < 1 or self.objective.gamma < 0:
-            raise ValueError("predictor.dropout must be in [0, 1) and objective.gamma >= 0")
+            raise ConfigError("predictor.dropout must be in [0, 1) and objective.gamma >= 0")
         if not self.objective.bridge and self.predictor.residual_head:
-            raise ValueError(
+            raise ConfigError(
                 "objective.bridge=false needs predictor.residual_head=false: without the bridge "
                 "the state source is noise, so there is no z_t for the head's residual to anchor "
                 "on (the paper's bridge-off ablation has both off)"
             )
         return self
+
+    def _check_ranges(self) -> None:
+        """Sizes >= 1, rates and weights in range, by name (a bad value fails here, not as a
+        shape error deep inside torch)."""
+        at_least_one = [
+            *(
+                (f"{sec}.{f.name}", getattr(getattr(self, sec), f.name))
+                for sec in ("encoder", "predictor")
+                for f in dataclasses.fields(getattr(self, sec))
+                if isinstance(getattr(getattr(self, sec), f.name), int)
+                and not isinstance(getattr(getattr(self, sec), f.name), bool)
+            ),
+            *((f"encoder.cnn_channels[{i}]", c) for i, c in enumerate(self.encoder.cnn_channels)),
+            ("num_frames", self.num_frames),
+            ("frameskip", self.frameskip),
+            ("raw_action_dim", self.raw_action_dim),
+            ("train.batch_size", self.train.batch_size),
+            ("train.log_every", self.train.log_every),
+            ("train.ckpt_every", self.train.ckpt_every),
+            ("objective.sigreg_projections", self.objective.sigreg_projections),
+        ]
+        for name, v in at_least_one:
+            if v < 1:
+                raise ConfigError(f"{name} must be >= 1, got {v}")
+        if not self.encoder.cnn_channels:
+            raise ConfigError("encoder.cnn_channels must list at least one layer's channels")
+        if self.encoder.kind not in ("vit", "cnn"):
+            raise ConfigError(f"encoder.kind must be 'vit' or 'cnn', got {self.encoder.kind!r}")
+        if self.encoder.kind == "vit" and self.encoder.image_size % self.encoder.patch:
+            raise ConfigError(
+                f"encoder.image_size {self.encoder.image_size} is not a multiple of "
+                f"encoder.patch {self.encoder.patch}"
+            )
+        if self.encoder.kind == "vit" and self.encoder.width % self.encoder.heads:
+            raise ConfigError(
+                f"encoder.width {self.encoder.width} is not divisible by encoder.heads "
+                f"{self.encoder.heads}"
+            )
+        for sec in ("encoder", "predictor", "objective", "train", "plan"):
+            for f in dataclasses.fields(getattr(self, sec)):
+                v = getattr(getattr(self, sec), f.name)
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ConfigError(f"{sec}.{f.name} must be a finite number, got {v!r}")
+        t, o = self.train, self.objective
+        for name, v, ok, want in [
+            ("train.steps", t.steps, t.steps >= 0, ">= 0"),
+            ("train.epochs", t.epochs, t.epochs > 0, "> 0"),
+            ("train.lr", t.lr, t.lr > 0, "> 0"),
+            ("train.weight_decay", t.weight_decay, t.weight_decay >= 0, ">= 0"),
+            ("train.warmup_frac", t.warmup_frac, 0 <= t.warmup_frac <= 1, "in [0, 1]"),
+            ("train.grad_clip", t.grad_clip, t.grad_clip > 0, "> 0"),
+            *((f"objective.{w}", getattr(o, w), getattr(o, w) >= 0, ">= 0") for w in WEIGHTS),
+        ]:
+            if not ok:
+                raise ConfigError(f"{name} must be {want}, got {v!r}")
 
     def with_action_dim(self, raw_action_dim: int) -> Config:
         self.raw_action_dim = raw_action_dim
@@ -181,18 +236,46 @@ def config_differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, ob
     return out
 
 
-def _build(cls, d: dict):
+def _typed(value, t, key: str):
+    """`value` read from JSON as type `t`, or a ConfigError naming the key."""
+    if dataclasses.is_dataclass(t):
+        return _build(t, value, key + ".")
+    if typing.get_origin(t) in (typing.Union, types.UnionType):
+        options = typing.get_args(t)
+        if value is None and type(None) in options:
+            return None
+        (t,) = [o for o in options if o is not type(None)]
+    if typing.get_origin(t) is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key} must be a list, got {value!r}")
+        inner = typing.get_args(t)[0]
+        return tuple(_typed(v, inner, f"{key}[{i}]") for i, v in enumerate(value))
+    ok = {
+        bool: isinstance(value, bool),
+        int: isinstance(value, int) and not isinstance(value, bool),
+        float: isinstance(value, int | float) and not isinstance(value, bool),
+        str: isinstance(value, str),
+    }[t]
+    if not ok:
+        raise ConfigError(f"{key} must be {t.__name__}, got {value!r}")
+    if t is float:
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} must be a finite number, got {value!r}")
+        return float(value)
+    return value
+
+
+def _build(cls, d: dict, prefix: str = ""):
+    """A config dataclass from its JSON dict, every value type-checked; absent keys keep
+    their defaults, unknown keys are an error."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a mapping, got {d!r}")
     hints = typing.get_type_hints(cls)
-    kw = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in d:
-            continue
-        v, t = d[f.name], hints[f.name]
-        if dataclasses.is_dataclass(t):
-            v = _build(t, v)
-        elif typing.get_origin(t) is tuple:
-            v = tuple(v)
-        kw[f.name] = v
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ConfigError(f"unknown config key {prefix}{unknown[0]} (known: {sorted(names)})")
+    kw = {k: _typed(v, hints[k], prefix + k) for k, v in d.items()}
     return cls(**kw)
 
 
@@ -219,25 +302,25 @@ def preset(name: str) -> Config:
             plan=PlanConfig(state_steps=2),
         )
         return cfg.validate()
-    raise ValueError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
+    raise ConfigError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
 
 
 def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
     """Apply `section.key=value` strings, e.g. `objective.modes=forward,policy`."""
     for item in overrides:
         if "=" not in item:
-            raise ValueError(f"override {item!r} must look like section.key=value")
+            raise ConfigError(f"override {item!r} must look like section.key=value")
         key, raw = item.split("=", 1)
         obj, parts = cfg, key.split(".")
         for p in parts[:-1]:
             if not hasattr(obj, p):
-                raise ValueError(f"override {item!r}: no config section {p!r}")
+                raise ConfigError(f"override {item!r}: no config section {p!r}")
             obj = getattr(obj, p)
         name = parts[-1]
         if not dataclasses.is_dataclass(obj) or name not in {
             f.name for f in dataclasses.fields(obj)
         }:
-            raise ValueError(f"override {item!r}: unknown key {key!r}")
+            raise ConfigError(f"override {item!r}: unknown key {key!r}")
         t = typing.get_type_hints(type(obj))[name]
         setattr(obj, name, _parse(raw, t, item))
     return cfg.validate()
@@ -257,4 +340,4 @@ def _parse(raw: str, t, item: str):
         return json.loads(raw)
     except ValueError:
         name = getattr(t, "__name__", str(t))
-        raise ValueError(f"override {item!r}: cannot read {raw!r} as {name}") from None
+        raise ConfigError(f"override {item!r}: cannot read {raw!r} as {name}") from None

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -18,58 +17,31 @@ import numpy as np
 import torch
 
 from .. import atomic
-from .hdf5 import DatasetError, validate
+from ..errors import ConfigError
+from ..normaliser import Normaliser
+from .hdf5 import DatasetError, open_dataset, validate
 
 NORMALISED = ("action", "proprio", "state")
-
-
-@dataclass
-class Normaliser:
-    """Per-dimension z-scoring; travels with the checkpoint as plain lists."""
-
-    mean: dict[str, np.ndarray]
-    std: dict[str, np.ndarray]
-
-    @classmethod
-    def fit(cls, columns: dict[str, np.ndarray]) -> Normaliser:
-        mean, std = {}, {}
-        for name, v in columns.items():
-            v = np.asarray(v, np.float64).reshape(len(v), -1)
-            ok = ~np.isnan(v).any(axis=1)
-            if not ok.any():
-                raise DatasetError(f"column {name!r} has no finite row to fit statistics on")
-            m, s = v[ok].mean(0), v[ok].std(0)
-            s[s < 1e-8] = 1.0
-            mean[name], std[name] = m.astype(np.float32), s.astype(np.float32)
-        return cls(mean, std)
-
-    def normalise(self, name: str, x):
-        return (x - self.mean[name]) / self.std[name]
-
-    def denormalise(self, name: str, x):
-        if isinstance(x, torch.Tensor):
-            m = torch.as_tensor(self.mean[name], device=x.device, dtype=x.dtype)
-            s = torch.as_tensor(self.std[name], device=x.device, dtype=x.dtype)
-            return x * s + m
-        return x * self.std[name] + self.mean[name]
-
-    def to_json(self) -> dict:
-        return {
-            "mean": {k: v.tolist() for k, v in self.mean.items()},
-            "std": {k: v.tolist() for k, v in self.std.items()},
-        }
-
-    @classmethod
-    def from_json(cls, d: dict) -> Normaliser:
-        return cls(
-            {k: np.asarray(v, np.float32) for k, v in d["mean"].items()},
-            {k: np.asarray(v, np.float32) for k, v in d["std"].items()},
-        )
 
 
 def stats_path(data_path: str | os.PathLike) -> Path:
     p = Path(data_path)
     return p.with_name(p.name + ".stats.json")
+
+
+def read_stats(path: Path, widths: dict[str, int]) -> Normaliser:
+    """The dataset's stats JSON (written by the first training on it); a malformed one is a
+    DatasetError that says so: it is a cache, deleting it makes the next run refit it."""
+    fix = "delete it to refit the statistics"
+    try:
+        doc = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DatasetError(f"{path}: not a stats JSON ({e}); {fix}") from None
+    norm = Normaliser.from_json(doc, source=str(path), widths=widths)
+    missing = sorted(set(widths) - set(norm.mean))
+    if missing:
+        raise DatasetError(f"{path}: no statistics for column {missing[0]!r}; {fix}")
+    return norm
 
 
 class ClipDataset(torch.utils.data.Dataset):
@@ -89,15 +61,13 @@ class ClipDataset(torch.utils.data.Dataset):
         normaliser: Normaliser | None = None,
     ):
         self.path = Path(path)
-        if not self.path.exists():
-            raise DatasetError(f"{self.path}: no such file")
         if num_frames < 2 or frameskip < 1:
-            raise ValueError(
+            raise ConfigError(
                 f"need num_frames >= 2 and frameskip >= 1, got {num_frames}, {frameskip}"
             )
         self.T, self.fs = num_frames, frameskip
         self.span = (num_frames - 1) * frameskip + 1  # rows a clip touches
-        with h5py.File(self.path, "r") as f:
+        with open_dataset(self.path) as f:
             cols = validate(self.path, f)
             self.ep_len = cols["ep_len"][()].astype(np.int64)
             self.ep_offset = cols["ep_offset"][()].astype(np.int64)
@@ -140,7 +110,8 @@ class ClipDataset(torch.utils.data.Dataset):
     def _load_or_fit_stats(self, columns: dict[str, np.ndarray]) -> Normaliser:
         sp = stats_path(self.path)
         if sp.exists() and sp.stat().st_mtime >= self.path.stat().st_mtime:
-            return Normaliser.from_json(json.loads(sp.read_text()))
+            widths = {k: int(np.prod(v.shape[1:])) for k, v in columns.items()}
+            return read_stats(sp, widths)
         norm = Normaliser.fit(columns)
         atomic.write_json(sp, norm.to_json(), indent=1)
         return norm
@@ -156,7 +127,10 @@ class ClipDataset(torch.utils.data.Dataset):
         flat = rows.reshape(-1)
         order = np.argsort(flat)
         uniq, inv = np.unique(flat[order], return_inverse=True)
-        data = self._h5["pixels"][uniq]
+        try:
+            data = self._h5["pixels"][uniq]
+        except OSError as e:  # a corrupt chunk found mid-training
+            raise DatasetError(f"{self.path}: column 'pixels' unreadable ({e})") from None
         out = np.empty((len(flat),) + data.shape[1:], data.dtype)
         out[order] = data[inv]
         return out.reshape(rows.shape + data.shape[1:])

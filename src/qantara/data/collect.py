@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import envs
+from ..errors import ConfigError
 from .hdf5 import EpisodeWriter
 
 _worker_env = None
@@ -51,9 +52,9 @@ def collect(
     """Generate `episodes` episodes with the env's collector; returns summary stats."""
     collector_kwargs = collector_kwargs or {}
     if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
+        raise ConfigError(f"episodes must be >= 1, got {episodes}")
     if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise ConfigError(f"workers must be >= 1, got {workers}")
     spec = envs.spec(env_name)
     spec.check_collector(collector_kwargs)
     max_steps = max_steps or spec.episode_steps

@@ -9,6 +9,8 @@ killed writer never leaves a half-file under the final name.
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
 from pathlib import Path
 
@@ -17,14 +19,37 @@ import hdf5plugin
 import numpy as np
 
 from .. import atomic
+from ..errors import DatasetError
 
 PER_EPISODE = ("ep_len", "ep_offset")
 # columns the project reads as numbers: anything else in them is a dataset error
 NUMERIC = ("action", "proprio", "state", "qpos", "qvel", "ep_idx", "step_idx", "rendered")
+MAX_IMAGE_SIDE = 1024  # frames larger than this are a malformed header, not a dataset
 
 
-class DatasetError(ValueError):
-    """A dataset file that cannot be used, with the file, column and row named."""
+@contextlib.contextmanager
+def open_dataset(path: str | os.PathLike):
+    """Open a dataset file for reading; what HDF5 cannot read becomes a DatasetError.
+
+    Covers the reads made inside the `with` block too (a truncated file or a corrupt
+    chunk fails there, not at open).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({_short(e)})") from None
+    try:
+        with f:
+            yield f
+    except OSError as e:
+        raise DatasetError(f"{path}: unreadable data ({_short(e)})") from None
+
+
+def _short(e: Exception) -> str:
+    return str(e).split("\n")[0][:300]
 
 
 def _pixel_compression() -> dict:
@@ -167,8 +192,16 @@ def validate(
     for need in ("ep_len", "ep_offset", "pixels", "action", *state_columns):
         if need not in cols:
             raise DatasetError(f"{path}: missing column {need!r} (has {sorted(cols)})")
-    ep_len = np.asarray(cols["ep_len"][()]).astype(np.int64).reshape(-1)
-    ep_off = np.asarray(cols["ep_offset"][()]).astype(np.int64).reshape(-1)
+    for name, d in cols.items():
+        _check_stored(path, name, d)
+    for name in PER_EPISODE:
+        d = cols[name]
+        if d.ndim != 1 or not np.issubdtype(d.dtype, np.integer):
+            raise DatasetError(
+                f"{path}: column {name!r} must be 1-D integers, got {d.shape} {d.dtype}"
+            )
+    ep_len = np.asarray(cols["ep_len"][()]).astype(np.int64)
+    ep_off = np.asarray(cols["ep_offset"][()]).astype(np.int64)
     if ep_len.shape != ep_off.shape:
         raise DatasetError(f"{path}: ep_len has {len(ep_len)} entries, ep_offset {len(ep_off)}")
     n = cols["action"].shape[0]
@@ -195,6 +228,11 @@ def validate(
     if px.dtype != np.uint8 or px.ndim != 4 or px.shape[-1] != 3:
         raise DatasetError(
             f"{path}: column 'pixels' must be (N, H, W, 3) uint8, got {px.shape} {px.dtype}"
+        )
+    if not (1 <= px.shape[1] <= MAX_IMAGE_SIDE and 1 <= px.shape[2] <= MAX_IMAGE_SIDE):
+        raise DatasetError(
+            f"{path}: column 'pixels' has {px.shape[1]}x{px.shape[2]} frames; "
+            f"frames must be 1..{MAX_IMAGE_SIDE} px a side"
         )
     for name, d in cols.items():
         if name in PER_EPISODE:
@@ -224,16 +262,20 @@ def validate(
             f"{path}: column 'action' must be (N, A) float, got {act.shape} {act.dtype}"
         )
     a = np.asarray(act[()])
-    nan_rows = np.isnan(a).any(axis=1)
+    bad_rows = ~np.isfinite(a).all(axis=1)
     last = ep_off + ep_len - 1
-    nan_rows[last] = False  # the last row of an episode has no action
-    if nan_rows.any():
-        r = int(np.flatnonzero(nan_rows)[0])
+    bad_rows[last] = False  # the last row of an episode has no action (NaN by convention)
+    if bad_rows.any():
+        r = int(np.flatnonzero(bad_rows)[0])
         e = int(np.searchsorted(ep_off, r, side="right") - 1)
+        what = "NaN" if np.isnan(a[r]).any() else "infinite"
         raise DatasetError(
-            f"{path}: column 'action' is NaN at row {r} (episode {e}, step "
+            f"{path}: column 'action' is {what} at row {r} (episode {e}, step "
             f"{r - ep_off[e]}), inside the episode"
         )
+    if np.isinf(a[last]).any():
+        r = int(last[np.flatnonzero(np.isinf(a[last]).any(axis=1))[0]])
+        raise DatasetError(f"{path}: column 'action' is infinite at row {r}")
     for name in state_columns:
         v = np.asarray(cols[name][()])
         if not np.all(np.isfinite(v)):
@@ -242,12 +284,33 @@ def validate(
     return cols
 
 
+def _check_stored(path, name: str, d: h5py.Dataset) -> None:
+    """Every declared row must be stored: a header that declares more rows than the file
+    holds (a truncated or unfinished write, or a forged shape) is refused before any read,
+    so a small file can never make us allocate its declared size."""
+    if d.size == 0:
+        return
+    if d.chunks is None:
+        stored = d.id.get_storage_size()
+        if stored < d.size * d.dtype.itemsize:
+            raise DatasetError(
+                f"{path}: column {name!r} declares {d.shape} {d.dtype} but the file stores "
+                f"{stored} of its {d.size * d.dtype.itemsize} bytes"
+            )
+        return
+    want = math.prod(math.ceil(n / c) for n, c in zip(d.shape, d.chunks))
+    have = d.id.get_num_chunks()
+    if have < want:
+        raise DatasetError(
+            f"{path}: column {name!r} declares {d.shape} but the file stores only {have} of "
+            f"its {want} chunks (a truncated or unfinished write)"
+        )
+
+
 def describe(path: str | os.PathLike) -> str:
     """A human-readable summary: episodes, rows, columns with shapes and dtypes."""
     path = Path(path)
-    if not path.exists():
-        raise DatasetError(f"{path}: no such file")
-    with h5py.File(path, "r") as f:
+    with open_dataset(path) as f:
         cols = list_columns(f)
         lines = [f"{path}"]
         if "ep_len" in cols:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
+from ..errors import ConfigError
+
 
 @dataclass(frozen=True)
 class EnvSpec:
@@ -31,7 +33,7 @@ class EnvSpec:
         """A `policy` the collector does not have is an error naming the choices."""
         if "policy" in collector_kwargs and collector_kwargs["policy"] not in self.policies:
             choices = ", ".join(self.policies) or "none: it has one collector"
-            raise ValueError(
+            raise ConfigError(
                 f"{self.name}: unknown collector policy {collector_kwargs['policy']!r} "
                 f"(choices: {choices})"
             )
@@ -56,7 +58,7 @@ def names() -> list[str]:
 
 def spec(name: str) -> EnvSpec:
     if name not in _REGISTRY:
-        raise KeyError(f"unknown environment {name!r}; known: {', '.join(names())}")
+        raise ConfigError(f"unknown environment {name!r}; known: {', '.join(names())}")
     return _REGISTRY[name]
 
 

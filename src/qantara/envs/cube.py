@@ -28,6 +28,8 @@ import sys
 import warnings
 from pathlib import Path
 
+from ..errors import ConfigError
+
 os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") else "glfw")
 
 import gymnasium as gym  # noqa: E402
@@ -110,7 +112,7 @@ class CubeEnv(gym.Env):
         from ogbench.manipspace.envs.cube_env import CubeEnv as OGCube
 
         if look not in ("fast", "original"):
-            raise ValueError(f"look must be 'fast' or 'original', got {look!r}")
+            raise ConfigError(f"look must be 'fast' or 'original', got {look!r}")
         self.image_size, self.look, self.render_pixels = int(image_size), look, render_pixels
         with warnings.catch_warnings():  # ogbench's float64 Box bounds warn on creation
             warnings.simplefilter("ignore", UserWarning)

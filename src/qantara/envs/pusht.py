@@ -22,6 +22,7 @@ import numpy as np
 import pymunk
 from PIL import Image, ImageDraw
 
+from ..errors import ConfigError
 from .checks import checked_action, checked_state, wrap_angle
 
 BOARD = 512.0
@@ -89,7 +90,7 @@ class PushTEnv(gym.Env):
         render_pixels: bool = True,
     ):
         if task not in ("pusht", "pusht-fixed"):
-            raise ValueError(f"task must be 'pusht' or 'pusht-fixed', got {task!r}")
+            raise ConfigError(f"task must be 'pusht' or 'pusht-fixed', got {task!r}")
         self.image_size, self.task, self.draw_goal = int(image_size), task, draw_goal
         self.render_pixels = render_pixels  # False: observations carry blank frames (planning)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -346,7 +347,7 @@ def collect_episode(
     from .pusht_expert import FixedGoalExpert
 
     if policy not in POLICIES:
-        raise ValueError(f"Push-T policy must be one of {POLICIES}, got {policy!r}")
+        raise ConfigError(f"Push-T policy must be one of {POLICIES}, got {policy!r}")
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     if policy == "mixed":
         policy = "edges" if rng.random() < 0.5 else "weak"

@@ -20,6 +20,8 @@ from __future__ import annotations
 import os
 import sys
 
+from ..errors import ConfigError
+
 # MuJoCo picks its GL backend at import: respect the user's MUJOCO_GL, else a working default
 os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") else "glfw")
 
@@ -186,7 +188,7 @@ def collect_episode(
     30-50 steps. `random`: uniform actions in [-1, 1]^2 (LeWM evaluates Reacher on starts
     and goals of such data)."""
     if policy not in POLICIES:
-        raise ValueError(f"Reacher policy must be one of {POLICIES}, got {policy!r}")
+        raise ConfigError(f"Reacher policy must be one of {POLICIES}, got {policy!r}")
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     expert = ReacherExpert(env, rng)
     expert.aim_at_point(env.target())

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from ..errors import ConfigError
 from .checks import checked_action, checked_state
 
 WORLD = 224.0  # board side, in TwoRoom-v1's units (pixels of its 224 px canvas)
@@ -111,7 +112,7 @@ class TwoRoomEnv(gym.Env):
 
     def __init__(self, image_size: int = 64, max_episode_steps: int = 100, layout=None):
         if image_size < 16:
-            raise ValueError(f"image_size must be >= 16, got {image_size}")
+            raise ConfigError(f"image_size must be >= 16, got {image_size}")
         self.layout = layout or TwoRoomLayout()
         self.image_size = int(image_size)
         self.max_episode_steps = max_episode_steps

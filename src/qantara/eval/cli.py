@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import typing
 
+from ..errors import ConfigError
+
 
 def parse_plan(items: list[str]) -> dict:
     """`key=value` overrides of PlanConfig, typed by its fields (the train overrides' parser)."""
@@ -14,7 +16,7 @@ def parse_plan(items: list[str]) -> dict:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or key not in types:
-            raise ValueError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
+            raise ConfigError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
         out[key] = _parse(raw, types[key], f"--plan {item}")
     return out
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import atomic, checkpoint, envs
+from ..errors import ConfigError
 from ..infer.policy import PARADIGMS, Policy
 from .protocol import load_eval_data, measure_latency, run_episodes
 
@@ -49,7 +50,7 @@ def evaluate(
     }
     for name in paradigms:
         if name not in PARADIGMS:
-            raise ValueError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
+            raise ConfigError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
     gif_frames = {}
     for name in paradigms:
         t_start = time.perf_counter()

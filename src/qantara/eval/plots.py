@@ -6,6 +6,8 @@ import csv
 import os
 from pathlib import Path
 
+from ..errors import DatasetError
+
 
 def plot_losses(
     metrics_csv: str | os.PathLike, out_png: str | os.PathLike, title: str = ""
@@ -18,7 +20,7 @@ def plot_losses(
     with open(metrics_csv) as f:
         rows = list(csv.DictReader(f))
     if not rows:
-        raise ValueError(f"{metrics_csv}: no rows to plot")
+        raise DatasetError(f"{metrics_csv}: no rows to plot")
     step = [int(r["step"]) for r in rows]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
     for ax, key, label in zip(

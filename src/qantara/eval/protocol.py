@@ -18,6 +18,7 @@ from tqdm import tqdm
 from .. import envs
 from ..data.hdf5 import DatasetError, validate
 from ..data.stats import window_starts
+from ..errors import ConfigError
 
 GOAL_OFFSET = 25
 BUDGET = 50
@@ -160,7 +161,7 @@ def measure_latency(
     """
     n = warmup + episodes
     if len(data["start_state"]) < n:
-        raise ValueError(
+        raise ConfigError(
             f"latency needs {n} evaluation starts, the data gave {len(data['start_state'])}"
         )
     per_episode = []

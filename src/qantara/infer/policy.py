@@ -16,9 +16,10 @@ import numpy as np
 import torch
 
 from ..config import Config, PlanConfig
-from ..data.clips import Normaliser
+from ..errors import ConfigError
 from ..model.predictor import index_cache
 from ..model.world_model import WorldModel
+from ..normaliser import Normaliser
 from .cem import cem
 from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_actions
 
@@ -204,7 +205,7 @@ def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> t
     if precision == "bf16":
         return torch.bfloat16
     if precision != "auto":
-        raise ValueError(f"precision must be 'auto', 'fp32' or 'bf16', got {precision!r}")
+        raise ConfigError(f"precision must be 'auto', 'fp32' or 'bf16', got {precision!r}")
     if str(device).startswith("cuda"):
         return torch.bfloat16
     amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
@@ -239,7 +240,7 @@ class Policy:
         plan: PlanConfig | None = None,
     ):
         if paradigm not in PARADIGMS:
-            raise ValueError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
+            raise ConfigError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
         self.model = model.to(device).eval()
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = (plan or cfg.plan).resolved(None)  # a loaded checkpoint's plan is resolved already

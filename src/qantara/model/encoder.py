@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..errors import ConfigError
 from .layers import mlp_bn_head
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -48,7 +49,7 @@ class ViTBackbone(nn.Module):
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
         if cfg.image_size % cfg.patch:
-            raise ValueError(f"image_size {cfg.image_size} is not a multiple of patch {cfg.patch}")
+            raise ConfigError(f"image_size {cfg.image_size} is not a multiple of patch {cfg.patch}")
         n = (cfg.image_size // cfg.patch) ** 2
         self.patch_embed = nn.Conv2d(3, cfg.width, cfg.patch, cfg.patch)
         self.cls = nn.Parameter(torch.zeros(1, 1, cfg.width))
@@ -106,7 +107,7 @@ class Encoder(nn.Module):
         elif cfg.kind == "cnn":
             self.backbone = CNNBackbone(cfg)
         else:
-            raise ValueError(f"encoder kind must be 'vit' or 'cnn', got {cfg.kind!r}")
+            raise ConfigError(f"encoder kind must be 'vit' or 'cnn', got {cfg.kind!r}")
         self.projector = mlp_bn_head(
             self.backbone.out_dim, cfg.projector_hidden, cfg.latent_dim, zero_last=False
         )
@@ -125,7 +126,7 @@ class Decoder(nn.Module):
         super().__init__()
         ups = len(channels) - 1
         if image_size % (2**ups):
-            raise ValueError(f"decoder image_size {image_size} must be divisible by {2**ups}")
+            raise ConfigError(f"decoder image_size {image_size} must be divisible by {2**ups}")
         self.s0, self.c0 = image_size // 2**ups, channels[0]
         self.fc = nn.Linear(latent_dim, channels[0] * self.s0 * self.s0)
         layers = [nn.GELU()]

@@ -22,17 +22,10 @@ from tqdm import tqdm
 from .. import atomic, checkpoint
 from ..config import Config, config_differences
 from ..data.clips import ClipDataset
+from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.layers import aux_group
 from ..model.world_model import WorldModel
 from .objective import decoder_loss, predictor_loss, sigreg_loss
-
-
-class TrainingDiverged(RuntimeError):
-    pass
-
-
-class ResumeConfigMismatch(ValueError):
-    """--resume with a config that is not the checkpoint's."""
 
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
@@ -221,7 +214,7 @@ def train(
             f"{cfg.encoder.image_size} px"
         )
     if tc.batch_size % world:
-        raise ValueError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
+        raise ConfigError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
     out_dir = Path(out_dir)
     doc = None
     if resume and (out_dir / "latest").exists():
