@@ -109,3 +109,16 @@ def test_a_nan_in_a_batch_stops_training_naming_the_step(tworoom_file, tmp_path,
     monkeypatch.setattr(ClipDataset, "batch", real)
     train(tworoom_file, cfg, tmp_path / "run", progress=False, resume=True)  # and resumable
     assert (tmp_path / "run" / "latest").read_text() == "step_0000010"
+
+
+def test_two_kills_and_resumes_give_the_uninterrupted_run(tmp_path):
+    """benchmarks/kill_resume.py at 2 kills (one mid-checkpoint, one mid-batch), tiny model."""
+    out = tmp_path / "kr.json"
+    bench = Path(__file__).parents[1] / "benchmarks" / "kill_resume.py"
+    cmd = [sys.executable, str(bench), "--kills", "2", "--kinds", "save,data", "--tiny"]
+    cmd += ["--steps", "30", "--ckpt-every", "5", "--workdir", str(tmp_path), "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    doc = json.loads(out.read_text())
+    assert doc["kills"] == 2 and [k["kind"] for k in doc["per_kill"]] == ["save", "data"]
+    assert doc["identical"] and doc["max_abs_weight_diff"] == 0.0 and doc["loss_rows"] == 30
+    assert doc["lost_steps_max"] <= 5 and not doc["temporaries_left_at_end"]
