@@ -122,3 +122,40 @@ def test_two_kills_and_resumes_give_the_uninterrupted_run(tmp_path):
     assert doc["kills"] == 2 and [k["kind"] for k in doc["per_kill"]] == ["save", "data"]
     assert doc["identical"] and doc["max_abs_weight_diff"] == 0.0 and doc["loss_rows"] == 30
     assert doc["lost_steps_max"] <= 5 and not doc["temporaries_left_at_end"]
+
+
+def test_fuzzed_files_all_end_in_a_clear_error(tmp_path):
+    """A fixed-seed subset of benchmarks/fuzz.py: datasets, stats JSON, checkpoints,
+    overrides, each malformed; every case must end in a QantaraError naming the file."""
+    out = tmp_path / "fuzz.json"
+    bench = Path(__file__).parents[1] / "benchmarks" / "fuzz.py"
+    cmd = [sys.executable, str(bench), "--cases", "150", "--seed", "1", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600)
+    doc = json.loads(out.read_text())
+    assert doc["cases"] >= 150 and doc["failures"] == [], doc["failures"][:3]
+    assert doc["clear_errors"] == doc["cases"] and doc["tracebacks"] == doc["hangs"] == 0
+    assert all(doc["per_family"][f]["clear_error"] > 0 for f in doc["per_family"])
+
+
+def test_the_cli_prints_a_project_error_as_one_line_and_exits_2(tmp_path, capsys):
+    from qantara import cli
+
+    (tmp_path / "bad.h5").write_bytes(b"not hdf5 at all")
+    assert cli.main(["inspect", str(tmp_path / "bad.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.h5: not a readable HDF5 file" in err
+    assert cli.main(["train", "--data", str(tmp_path / "none.h5"), "--out", str(tmp_path)]) == 2
+    assert "none.h5: no such file" in capsys.readouterr().err
+
+
+def test_any_other_exception_is_a_bug_and_keeps_its_traceback(monkeypatch, tmp_path):
+    from qantara import cli
+    from qantara.data import hdf5
+
+    def broken(path):
+        raise KeyError("a bug, not bad input")
+
+    monkeypatch.setattr(hdf5, "describe", broken)
+    monkeypatch.setattr("qantara.data.describe", broken)
+    with pytest.raises(KeyError, match="a bug"):
+        cli.main(["inspect", str(tmp_path / "x.h5")])

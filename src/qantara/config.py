@@ -201,6 +201,7 @@ class Config:
         t, o = self.train, self.objective
         for name, v, ok, want in [
             ("train.steps", t.steps, t.steps >= 0, ">= 0"),
+            ("train.seed", t.seed, t.seed >= 0, ">= 0"),
             ("train.epochs", t.epochs, t.epochs > 0, "> 0"),
             ("train.lr", t.lr, t.lr > 0, "> 0"),
             ("train.weight_decay", t.weight_decay, t.weight_decay >= 0, ">= 0"),
@@ -323,6 +324,12 @@ def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
             raise ConfigError(f"override {item!r}: unknown key {key!r}")
         t = typing.get_type_hints(type(obj))[name]
         setattr(obj, name, _parse(raw, t, item))
+    return cfg.validate()
+
+
+def apply_plan(cfg: Config, plan: dict) -> Config:
+    """Inference-time plan values (`eval --plan`) over a loaded config, validated by name."""
+    cfg.plan = dataclasses.replace(cfg.plan, **plan)
     return cfg.validate()
 
 

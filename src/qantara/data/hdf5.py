@@ -202,6 +202,8 @@ def validate(
             )
     ep_len = np.asarray(cols["ep_len"][()]).astype(np.int64)
     ep_off = np.asarray(cols["ep_offset"][()]).astype(np.int64)
+    if len(ep_len) == 0:
+        raise DatasetError(f"{path}: has no episodes (ep_len is empty)")
     if ep_len.shape != ep_off.shape:
         raise DatasetError(f"{path}: ep_len has {len(ep_len)} entries, ep_offset {len(ep_off)}")
     n = cols["action"].shape[0]
@@ -276,11 +278,15 @@ def validate(
     if np.isinf(a[last]).any():
         r = int(last[np.flatnonzero(np.isinf(a[last]).any(axis=1))[0]])
         raise DatasetError(f"{path}: column 'action' is infinite at row {r}")
-    for name in state_columns:
-        v = np.asarray(cols[name][()])
-        if not np.all(np.isfinite(v)):
-            r = int(np.flatnonzero(~np.isfinite(v).reshape(len(v), -1).all(1))[0])
-            raise DatasetError(f"{path}: column {name!r} is not finite at row {r}")
+    for name, d in cols.items():  # NaN / inf anywhere else is a broken recording
+        if name == "action" or not np.issubdtype(d.dtype, np.floating) or d.ndim < 1:
+            continue
+        v = np.asarray(d[()]).reshape(len(d), -1)
+        bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+        if bad.size:
+            r = int(bad[0])
+            what = "NaN" if np.isnan(v[r]).any() else "infinite"
+            raise DatasetError(f"{path}: column {name!r} is {what} at row {r}")
     return cols
 
 

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import os
 
-import h5py
 import numpy as np
 
 from .. import envs
-from .hdf5 import validate
+from .hdf5 import open_dataset, validate
 
 GOAL_OFFSET = 25
 
@@ -28,7 +27,7 @@ def started_solved(
     env_name: str, path: str | os.PathLike, max_windows: int | None = None, seed: int = 0
 ) -> dict:
     """Count windows whose start already satisfies the env's success test for their goal."""
-    with h5py.File(path, "r") as f:
+    with open_dataset(path) as f:
         cols = validate(path, f, state_columns=("state",))
         state = cols["state"][()]
         rows = window_starts(cols["ep_len"][()], cols["ep_offset"][()])

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import atomic, checkpoint, envs
+from ..config import apply_plan
 from ..errors import ConfigError
 from ..infer.policy import PARADIGMS, Policy
 from .protocol import load_eval_data, measure_latency, run_episodes
@@ -37,9 +38,7 @@ def evaluate(
     throughput_ms_per_step is the lockstep evaluation's policy time per episode step.
     """
     model, cfg, norm, doc = checkpoint.load(ckpt, map_location=device)
-    for k, v in (plan_overrides or {}).items():
-        setattr(cfg.plan, k, v)
-    cfg.validate()  # an override such as elites > candidates fails here, by name
+    cfg = apply_plan(cfg, plan_overrides or {})  # e.g. elites > candidates fails here, by name
     out: dict = {
         "checkpoint": doc["folder"],
         "data": str(data_path),

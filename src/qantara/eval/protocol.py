@@ -11,16 +11,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import h5py
 import numpy as np
 from tqdm import tqdm
 
 from .. import envs
-from ..data.hdf5 import DatasetError, validate
-from ..data.stats import window_starts
+from ..data.hdf5 import MAX_IMAGE_SIDE, DatasetError, open_dataset, validate
+from ..data.stats import GOAL_OFFSET, window_starts
 from ..errors import ConfigError
 
-GOAL_OFFSET = 25
 BUDGET = 50
 
 
@@ -58,24 +56,28 @@ def sample_starts(
 
 def load_eval_data(path, starts_seed: int, episodes: int):
     """Starts, goal states and goal frames of `episodes` evaluation episodes."""
-    with h5py.File(path, "r") as f:
+    with open_dataset(path) as f:
         cols = validate(path, f, min_len=1, state_columns=("state",))
         ep_len, ep_off = cols["ep_len"][()], cols["ep_offset"][()]
         rendered = cols["rendered"][()] if "rendered" in cols else None
         st = sample_starts(ep_len, ep_off, episodes, starts_seed, rendered=rendered)
-        order = np.argsort(st.goal_rows)
-        goal_px = np.empty((episodes,) + cols["pixels"].shape[1:], np.uint8)
-        goal_px[order] = cols["pixels"][np.sort(st.goal_rows)]  # h5py needs increasing rows
+        # h5py reads strictly increasing rows; starts repeat when episodes > windows
+        uniq, inverse = np.unique(st.goal_rows, return_inverse=True)
+        goal_px = cols["pixels"][uniq][inverse]
         state = cols["state"][()]
         env_name = f.attrs.get("env", None)
-        image_size = int(f.attrs.get("image_size", cols["pixels"].shape[1]))
+        image_size = f.attrs.get("image_size", cols["pixels"].shape[1])
+        if env_name is not None and not isinstance(env_name, str):
+            raise DatasetError(f"{path}: attribute 'env' must be a string, got {env_name!r}")
+        if not isinstance(image_size, int | np.integer) or not 1 <= image_size <= MAX_IMAGE_SIDE:
+            raise DatasetError(f"{path}: attribute 'image_size' is not a size: {image_size!r}")
     return {
         "starts": st,
         "start_state": state[st.rows],
         "goal_state": state[st.goal_rows],
         "goal_pixels": goal_px,
         "env": env_name,
-        "image_size": image_size,
+        "image_size": int(image_size),
     }
 
 
