@@ -622,52 +622,57 @@ class Harness:
         return kind
 
     def override_case(self, data) -> None:
-        from qantara.config import apply_overrides, apply_plan, preset
-        from qantara.eval.cli import parse_plan
+        from qantara.config import preset
+        from qantara.config_cli import merged, parse_flags, read_config_file
+        from qantara.eval.cli import plan_from_flags
 
         kind = data.draw(
-            st.sampled_from(["no-equals", "unknown", "type", "range", "choice", "plan-flag"])
+            st.sampled_from(["junk", "unknown", "type", "range", "choice", "plan", "file"])
         )
-        if kind == "no-equals":
-            item = data.draw(st.text(min_size=1, max_size=40).filter(lambda s: "=" not in s))
+        if kind == "junk":
+            word = data.draw(st.text("abcdefghijklmnopqrstuvwxyz._=0123456789", min_size=1))
+            flags, named = [word], word
         elif kind == "unknown":
-            item = data.draw(
-                st.sampled_from(["nosection.x=1", "train.no_key=1", "encoder.width.x=1", "x=1"])
-            )
+            key = data.draw(st.sampled_from(["nosection.x", "train.no_key", "encoder.width.x"]))
+            flags, named = [f"--{key}", "1"], key
         elif kind == "type":
             key, kind_of = data.draw(st.sampled_from(TYPED_KEYS))
-            junk = data.draw(st.sampled_from(["abc", "", "1.5.2", "[1]", "0x", "true?"]))
+            junk = data.draw(st.sampled_from(["abc", "1.5.2", "[1]", "0x", "true?"]))
             if kind_of == "int" and data.draw(st.booleans()):
                 junk = "2.5"
-            item = f"{key}={junk}"
+            flags, named = [f"--{key}", junk], key
         elif kind == "range":
             key, value = data.draw(st.sampled_from(RANGE_FAULTS))
-            item = f"{key}={_text(value)}"
+            flags, named = [f"--{key}", _text(value)], key
         elif kind == "choice":
-            item = data.draw(
-                st.sampled_from(
-                    [
-                        "objective.modes=forward,nope",
-                        "objective.modes=",
-                        "objective.chain=sometimes",
-                        "plan.precision=fp8",
-                        "encoder.kind=resnet",
-                        "encoder.cnn_channels=8,x",
-                    ]
-                )
-            )
-        else:
-            item = data.draw(
-                st.sampled_from(["candidates", "elites=1", "horizon=0", "nokey=3", "init_std=-1"])
-            )
-
-            def plan():  # what `qantara eval --plan` does with it
-                apply_plan(preset("cpu"), parse_plan([item]))
-
-            self.run("override", f"--plan {item}", plan, item.split("=")[0], 0)
+            flags = data.draw(st.sampled_from(BAD_CHOICES))
+            named = flags[0][2:]
+        elif kind == "plan":  # what `qantara eval --plan.key VALUE` does with it
+            flags = data.draw(st.sampled_from(BAD_PLAN_FLAGS))
+            named = flags[0][2:]
+            run = str(self.ckpt_run)
+            self.run("override", " ".join(flags), lambda: plan_from_flags(run, flags), named, 0)
             return
-        named = item.split("=")[0] if kind != "no-equals" else repr(item)
-        self.run("override", item, lambda: apply_overrides(preset("cpu"), [item]), named, 0)
+        else:  # a YAML / JSON config file with a wrong-typed or unknown key
+            key = data.draw(st.sampled_from(sorted(_leaves(self.ckpt_doc["config"]))))
+            value = data.draw(st.sampled_from(["x", [1], {"a": 1}, None]))
+            if key == "plan.iterations" and value is None:
+                value = "x"
+            doc: dict = {}
+            _set_nested(doc, key, value)
+            path = self.fresh(data.draw(st.sampled_from(["c.json", "c.yaml"])))
+            path.write_text(json.dumps(doc))  # JSON is YAML too
+            size = path.stat().st_size
+
+            def read():
+                merged(preset("cpu"), read_config_file(path), str(path))
+
+            self.run("override", f"config file {key}={value!r}", read, str(path), size)
+            shutil.rmtree(path.parent)
+            return
+        self.run(
+            "override", " ".join(flags), lambda: parse_flags(preset("cpu"), flags, "t"), named, 0
+        )
 
 
 def _leaves(d: dict, prefix: str = "") -> dict:
@@ -684,6 +689,13 @@ def _set(d: dict, key: str, value) -> None:
     *path, last = key.split(".")
     for p in path:
         d = d[p]
+    d[last] = value
+
+
+def _set_nested(d: dict, key: str, value) -> None:
+    *path, last = key.split(".")
+    for p in path:
+        d = d.setdefault(p, {})
     d[last] = value
 
 
@@ -721,6 +733,25 @@ ARCHITECTURE = [
     "predictor.head_hidden",
     "predictor.depth",
     "encoder.projector_hidden",
+]
+BAD_CHOICES = [
+    ["--objective.modes", "forward", "nope"],
+    ["--objective.modes"],
+    ["--objective.chain", "sometimes"],
+    ["--plan.precision", "fp8"],
+    ["--encoder.kind", "resnet"],
+    ["--encoder.cnn_channels", "8", "x"],
+    ["--objective.bridge", "maybe"],
+]
+BAD_PLAN_FLAGS = [
+    ["--plan.candidates"],
+    ["--plan.elites", "1"],
+    ["--plan.horizon", "0"],
+    ["--plan.nokey", "3"],
+    ["--plan.init_std", "-1"],
+    ["--train.lr", "1"],
+    ["--plan.history", "9"],
+    ["--plan.iterations", "many"],
 ]
 TYPED_KEYS = [
     ("train.steps", "int"),

@@ -30,18 +30,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 
 TINY = [  # the tests' model: milliseconds per step
-    "encoder.cnn_channels=8,8,16,16",
-    "encoder.projector_hidden=32",
-    "encoder.latent_dim=16",
-    "predictor.latent_dim=16",
-    "predictor.width=32",
-    "predictor.depth=2",
-    "predictor.heads=2",
-    "predictor.head_dim=16",
-    "predictor.mlp_dim=64",
-    "predictor.head_hidden=64",
-    "objective.sigreg_projections=32",
-    "train.batch_size=8",
+    *("--encoder.cnn_channels", "8", "8", "16", "16"),
+    *("--encoder.projector_hidden", "32"),
+    *("--encoder.latent_dim", "16", "--predictor.latent_dim", "16"),
+    *("--predictor.width", "32", "--predictor.depth", "2"),
+    *("--predictor.heads", "2", "--predictor.head_dim", "16"),
+    *("--predictor.mlp_dim", "64", "--predictor.head_hidden", "64"),
+    *("--objective.sigreg_projections", "32", "--train.batch_size", "8"),
 ]
 LOSS_COLUMNS = ("step", "loss", "loss_z", "loss_a", "sigreg", "lr")  # not the wall clock
 
@@ -139,8 +134,8 @@ def main() -> None:
     p.add_argument("--fault", help=argparse.SUPPRESS)
     p.add_argument("--data", help=argparse.SUPPRESS)
     p.add_argument("--run", help=argparse.SUPPRESS)
-    p.add_argument("overrides", nargs="*", help=argparse.SUPPRESS)
-    args = p.parse_args()
+    args, flags = p.parse_known_args()
+    args.overrides = flags  # --section.key VALUE config flags, passed on to qantara train
     if args.child:
         sys.exit(child(args))
 
@@ -155,8 +150,8 @@ def main() -> None:
     if not data.exists():
         collect("tworoom", 24, data, seed=5, workers=1, max_steps=60, progress=False)
     overrides = (TINY if args.tiny else []) + [
-        f"train.ckpt_every={args.ckpt_every}",
-        "train.log_every=1",
+        *("--train.ckpt_every", str(args.ckpt_every)),
+        *("--train.log_every", "1"),
     ]
 
     def base(run: Path) -> list[str]:

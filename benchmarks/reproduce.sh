@@ -24,7 +24,7 @@ $Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --p
   --episodes 50 --seed 0 --eval-seeds 3 --out results/tworoom-cpu.json --gif results/tworoom-cpu.gif
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --paradigm all \
-  --episodes 50 --seed 0 --full-recompute --precision fp32 --out results/tworoom-cpu-eval-before.json
+  --episodes 50 --seed 0 --full-recompute --plan.precision fp32 --out results/tworoom-cpu-eval-before.json
 $Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --paradigm all \
   --episodes 50 --seed 0 --out results/tworoom-cpu-eval-after.json
 

@@ -28,10 +28,12 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
             str(out),
             "--gif",
             str(tmp_path / "ep.gif"),
-            "--plan",
-            "candidates=16",
-            "elites=4",
-            "iterations=2",
+            "--plan.candidates",
+            "16",
+            "--plan.elites",
+            "4",
+            "--plan.iterations",
+            "2",
             "--latency-episodes",
             "2",
         ]
@@ -55,7 +57,9 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
     cem, bc = doc["paradigms"]["cem"], doc["paradigms"]["bc"]
     ratio = cem["latency_ms_per_step"] / bc["latency_ms_per_step"]
     assert doc["latency_ratio_cem_over_bc"] == ratio
-    assert doc["plan"]["iterations"] == 2
+    assert doc["plan"]["iterations"] == 2 and doc["config"]["plan"] == doc["plan"]
+    run_config = json.loads((tmp_path / "run" / "run_config.json").read_text())
+    assert run_config["config"]["train"]["steps"] == doc["config"]["train"]["steps"]
     assert (tmp_path / "ep.gif").stat().st_size > 0 and out.with_suffix(".md").exists()
 
 
@@ -65,10 +69,9 @@ def test_eval_cli_rejects_a_missing_checkpoint(tworoom_file, tmp_path, capsys):
 
 
 def test_train_cli_rejects_a_bad_override(tworoom_file, tmp_path, capsys):
-    rc = cli(
-        ["train", "--data", str(tworoom_file), "--out", str(tmp_path / "r"), "objective.nope=1"]
-    )
-    assert rc == 2 and "unknown key" in capsys.readouterr().err
+    out = str(tmp_path / "r")
+    rc = cli(["train", "--data", str(tworoom_file), "--out", out, "--objective.nope", "1"])
+    assert rc == 2 and "Unrecognized options: --objective.nope" in capsys.readouterr().err
 
 
 def test_demo_runs_end_to_end_at_toy_size(tmp_path, capsys):

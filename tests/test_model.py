@@ -1,7 +1,10 @@
+import numpy as np
 import pytest
 import torch
 
-from qantara.config import Config, apply_overrides, preset
+from qantara.config import Config, preset
+from qantara.config_cli import parse_flags
+from qantara.errors import ConfigError
 from qantara.model.layout import EDGES
 from qantara.model.sigreg import random_projections, sigreg
 from qantara.model.world_model import WorldModel
@@ -15,7 +18,7 @@ def test_paper_preset_parameter_counts():
     assert abs(n["total"] - 21.5e6) / 21.5e6 < 0.03
     assert n["predictor"] == pytest.approx(15.25e6, rel=0.01)
     assert n["encoder"] == pytest.approx(5.50e6 + 0.79e6, rel=0.01)
-    single = apply_overrides(preset("paper"), ["predictor.split_attention=false"])
+    single = parse_flags(preset("paper"), ["--predictor.split_attention", "False"], "t")
     assert WorldModel(single).num_parameters()["predictor"] == pytest.approx(11.7e6, rel=0.02)
 
 
@@ -75,37 +78,87 @@ def test_sigreg_small_on_gaussian_large_on_collapsed():
     assert small < 2.0 and large > 50 * small
 
 
+def flags(*args):
+    return parse_flags(preset("cpu"), list(args), "qantara train")
+
+
 def test_config_round_trips_and_rejects_bad_values():
     cfg = preset("cpu")
     assert Config.from_json(cfg.to_json()).to_json() == cfg.to_json()
-    with pytest.raises(ValueError, match="unknown key"):
-        apply_overrides(preset("cpu"), ["objective.gama=1"])
-    with pytest.raises(ValueError, match="subset"):
-        apply_overrides(preset("cpu"), ["objective.modes=forward,sideways"])
-    with pytest.raises(ValueError, match="cannot read"):
-        apply_overrides(preset("cpu"), ["objective.gamma=abc"])
-    c = apply_overrides(preset("cpu"), ["objective.modes=forward,policy", "objective.gamma=0.5"])
+    with pytest.raises(ConfigError, match="Unrecognized options: --objective.gama"):
+        flags("--objective.gama", "1")
+    with pytest.raises(ConfigError, match="objective.modes"):
+        flags("--objective.modes", "forward", "sideways")
+    with pytest.raises(ConfigError, match="--objective.gamma: could not convert .* 'abc'"):
+        flags("--objective.gamma", "abc")
+    c = flags("--objective.modes", "forward", "policy", "--objective.gamma", "0.5")
     assert c.objective.modes == ("forward", "policy") and c.objective.gamma == 0.5
     assert set(EDGES) >= set(c.objective.modes)
-    with pytest.raises(ValueError, match="plan.precision"):
-        apply_overrides(preset("cpu"), ["plan.precision=fp8"])
-    with pytest.raises(ValueError, match="plan.max_rows"):
-        apply_overrides(preset("cpu"), ["plan.max_rows=0"])
-    assert apply_overrides(preset("cpu"), ["plan.precision=bf16"]).plan.precision == "bf16"
+    with pytest.raises(ConfigError, match="plan.precision"):
+        flags("--plan.precision", "fp8")
+    with pytest.raises(ConfigError, match="plan.max_rows"):
+        flags("--plan.max_rows", "0")
+    assert flags("--plan.precision", "bf16").plan.precision == "bf16"
+    assert flags("--plan.iterations", "None").plan.iterations is None
+    assert flags("--encoder.cnn_channels", "8", "16").encoder.cnn_channels == (8, 16)
 
 
-def test_eval_plan_overrides_are_typed_and_checked():
-    from qantara.eval.cli import parse_plan
+def test_a_config_file_sets_any_subset_of_keys_and_flags_win(tmp_path):
+    from qantara.config_cli import merged, read_config_file
 
-    assert parse_plan(["candidates=100", "init_std=0.5", "precision=fp32"]) == {
-        "candidates": 100,
-        "init_std": 0.5,
-        "precision": "fp32",
-    }
-    with pytest.raises(ValueError, match="key=value"):
-        parse_plan(["candidatez=100"])
-    with pytest.raises(ValueError, match="cannot read .many. as int"):
-        parse_plan(["candidates=many"])
+    (tmp_path / "c.yaml").write_text("objective:\n  gamma: 0.25\ntrain:\n  lr: 0.002\n")
+    base = merged(preset("cpu"), read_config_file(tmp_path / "c.yaml"), "c.yaml")
+    assert base.objective.gamma == 0.25 and base.train.lr == 0.002
+    assert base.predictor.width == preset("cpu").predictor.width  # the rest: the preset's
+    assert parse_flags(base, ["--train.lr", "0.01"], "t").train.lr == 0.01
+    (tmp_path / "bad.json").write_text('{"train": {"lr": "fast"}}')
+    with pytest.raises(ConfigError, match="bad.json: train.lr must be float, got 'fast'"):
+        merged(preset("cpu"), read_config_file(tmp_path / "bad.json"), str(tmp_path / "bad.json"))
+    (tmp_path / "broken.yaml").write_text("train: [")
+    with pytest.raises(ConfigError, match="broken.yaml: not a readable config file"):
+        read_config_file(tmp_path / "broken.yaml")
+
+
+def test_train_help_lists_every_key_with_its_doc():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "qantara.cli", "train", "--help"],
+        capture_output=True,
+        text=True,
+        env={**__import__("os").environ, "COLUMNS": "200"},
+    ).stdout
+    assert "--objective.gamma FLOAT" in out and "Brownian-bridge noise scale" in out
+    for key in ("train.lr", "plan.candidates", "encoder.cnn_channels", "predictor.depth"):
+        assert f"--{key}" in out
+    assert "{forward,policy,inverse,video,joint,uniform}" in out.replace(" ", "")
+
+
+def test_a_wrong_type_on_the_command_line_is_one_line_naming_the_key(tmp_path, capsys):
+    from qantara.cli import main
+
+    assert main(["train", "--data", "x.h5", "--out", str(tmp_path), "--train.lr", "fast"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--train.lr" in err and "'fast'" in err
+
+
+def test_eval_plan_flags_are_typed_and_checked(tmp_path):
+    from qantara import checkpoint
+    from qantara.eval.cli import plan_from_flags
+    from qantara.normaliser import Normaliser
+
+    cfg = preset("cpu").with_action_dim(2).validate()
+    norm = Normaliser({"action": np.zeros(2, np.float32)}, {"action": np.ones(2, np.float32)})
+    checkpoint.save(tmp_path, WorldModel(cfg), cfg, norm, 1)
+    got = plan_from_flags(str(tmp_path), ["--plan.candidates", "100", "--plan.precision", "fp32"])
+    assert got == {"candidates": 100, "precision": "fp32"}
+    with pytest.raises(ConfigError, match="plan.candidatez"):
+        plan_from_flags(str(tmp_path), ["--plan.candidatez", "100"])
+    with pytest.raises(ConfigError, match="--plan.candidates: .*'many'"):
+        plan_from_flags(str(tmp_path), ["--plan.candidates", "many"])
+    with pytest.raises(ConfigError, match="plan.\\* config flags only"):
+        plan_from_flags(str(tmp_path), ["--train.lr", "1"])
 
 
 def test_training_and_inference_attention_paths_agree():
@@ -176,13 +229,9 @@ def test_every_plan_value_is_validated_by_name(key, value, message):
 
 
 def test_bridge_off_with_the_residual_head_is_rejected():
-    from qantara.config import apply_overrides, preset
-
     with pytest.raises(ValueError, match="residual_head=false"):
-        apply_overrides(preset("cpu"), ["objective.bridge=false"])
-    cfg = apply_overrides(
-        preset("cpu"), ["objective.bridge=false", "predictor.residual_head=false"]
-    )
+        flags("--objective.bridge", "False")
+    cfg = flags("--objective.bridge", "False", "--predictor.residual_head", "False")
     assert not cfg.objective.bridge and not cfg.predictor.residual_head
 
 

@@ -183,11 +183,12 @@ def test_train_cli_resume_uses_the_checkpoint_config(tworoom_file, tmp_path, cap
 
     out = str(tmp_path / "r")
     base = ["train", "--data", str(tworoom_file), "--out", out, "--steps", "3"]
-    tiny = ["encoder.cnn_channels=8,8,16,16", "train.batch_size=8", "train.ckpt_every=2"]
+    tiny = ["--encoder.cnn_channels", "8", "8", "16", "16", "--train.batch_size", "8"]
+    tiny += ["--train.ckpt_every", "2"]
     assert cli(base + tiny) == 0
     # no overrides: the checkpoint's config, not the cpu preset's, so nothing differs
     assert cli(["train", "--data", str(tworoom_file), "--out", out, "--resume"]) == 0
-    rc = cli(base + ["--resume", "objective.gamma=0.5"])
+    rc = cli(base + ["--resume", "--objective.gamma", "0.5"])
     assert rc == 2 and "objective.gamma" in capsys.readouterr().err
     rc = cli(base + ["--resume", "--preset", "paper"])
     assert rc == 2 and "--preset cpu" in capsys.readouterr().err

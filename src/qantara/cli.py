@@ -57,28 +57,36 @@ def cmd_inspect(args) -> int:
 
 def cmd_train(args) -> int:
     from . import checkpoint
-    from .config import Config, apply_overrides, preset
+    from .config import Config, preset
+    from .config_cli import merged, parse_flags, read_config_file
     from .train.loop import train
 
-    resuming = args.resume and (Path(args.out) / "latest").exists()
+    resuming = args.resume and args.out and (Path(args.out) / "latest").exists()
     if resuming:
         # the checkpoint's config is the run's; values given here are checked against it
-        saved = checkpoint.read_doc(args.out)["config"]
-        cfg = Config.from_json(saved)
-        if args.preset is not None and args.preset != cfg.preset:
+        base = Config.from_json(checkpoint.read_doc(args.out)["config"])
+        if args.preset is not None and args.preset != base.preset:
             raise ConfigError(
-                f"--resume: {args.out} was trained with --preset {cfg.preset}, not {args.preset}"
+                f"--resume: {args.out} was trained with --preset {base.preset}, not {args.preset}"
             )
     else:
-        cfg = preset(args.preset or "cpu")
-    overrides = list(args.overrides)
+        base = preset(args.preset or "cpu")
+    if args.help:
+        print(args.parser.format_help())
+        print("config keys (defaults: the preset's, or the resumed run's):")
+        parse_flags(base, [], "qantara train", help_only=True)
+    if not args.data or not args.out:
+        raise ConfigError("train needs --data PATH and --out DIR (see qantara train --help)")
+    if args.config:
+        base = merged(base, read_config_file(args.config), args.config)
+    flags = list(args.config_flags)
     if args.steps is not None:
-        overrides.append(f"train.steps={args.steps}")
+        flags += ["--train.steps", str(args.steps)]
     if args.epochs is not None:
-        overrides += [f"train.epochs={args.epochs}", "train.steps=0"]
+        flags += ["--train.epochs", str(args.epochs), "--train.steps", "0"]
     if args.seed is not None:
-        overrides.append(f"train.seed={args.seed}")
-    cfg = apply_overrides(cfg, overrides)
+        flags += ["--train.seed", str(args.seed)]
+    cfg = parse_flags(base, flags, "qantara train")
     summary = train(
         args.data, cfg, args.out, resume=args.resume, allow_config_change=args.allow_config_change
     )
@@ -120,13 +128,22 @@ def main(argv: list[str] | None = None) -> int:
     i.add_argument("path")
     i.set_defaults(fn=cmd_inspect)
 
-    t = sub.add_parser("train", help="train a world model on one dataset")
-    t.add_argument("--data", required=True)
+    t = sub.add_parser(
+        "train",
+        help="train a world model on one dataset",
+        add_help=False,
+        allow_abbrev=False,
+        description="Train a world model. Any config key is a flag, --section.key VALUE "
+        "(e.g. --objective.gamma 0.5 --objective.modes forward policy); --help lists them all.",
+    )
+    t.add_argument("-h", "--help", action="store_true", help="this help and every config key")
+    t.add_argument("--data", help="the training dataset (HDF5)")
+    t.add_argument("--out", help="the run directory (checkpoints, metrics.csv)")
     t.add_argument("--preset", choices=["cpu", "paper"], help="default: cpu (or the resumed run's)")
-    t.add_argument("--steps", type=int)
-    t.add_argument("--epochs", type=float)
-    t.add_argument("--out", required=True)
-    t.add_argument("--seed", type=int)
+    t.add_argument("--config", help="a YAML or JSON file of config keys, applied before the flags")
+    t.add_argument("--steps", type=int, help="= --train.steps")
+    t.add_argument("--epochs", type=float, help="= --train.epochs (and --train.steps 0)")
+    t.add_argument("--seed", type=int, help="= --train.seed")
     t.add_argument(
         "--resume", action="store_true", help="continue from the last checkpoint, under its config"
     )
@@ -135,8 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="with --resume: continue with values that differ from the checkpoint's",
     )
-    t.add_argument("overrides", nargs="*", help="section.key=value, e.g. objective.gamma=0.5")
-    t.set_defaults(fn=cmd_train)
+    t.set_defaults(fn=cmd_train, parser=t, takes_config_flags=True)
 
     try:
         from .eval.cli import add_commands
@@ -146,7 +162,10 @@ def main(argv: list[str] | None = None) -> int:
         pass
 
     argv = sys.argv[1:] if argv is None else argv
-    args = p.parse_args(argv)
+    args, rest = p.parse_known_args(argv)
+    if rest and not getattr(args, "takes_config_flags", False):
+        p.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.config_flags = rest  # --section.key VALUE, typed by config_cli
     args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
     try:
         return args.fn(args)

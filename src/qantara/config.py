@@ -14,23 +14,26 @@ import math
 import types
 import typing
 from dataclasses import asdict, dataclass, field
+from typing import Literal
 
 from .errors import ConfigError
 from .model.encoder import EncoderConfig
 from .model.layout import EDGES, PAPER_MODES
 from .model.predictor import PredictorConfig
 
+Mode = Literal["forward", "policy", "inverse", "video", "joint", "uniform"]  # layout.EDGES
+
 
 @dataclass
 class ObjectiveConfig:
-    modes: tuple[str, ...] = PAPER_MODES  # any subset of layout.EDGES
+    modes: tuple[Mode, ...] = PAPER_MODES  # training modes, sampled uniformly per clip
     gamma: float = 1.0  # Brownian-bridge noise scale
     bridge: bool = True  # False: Gaussian source on the state axis (ablation)
-    chain: str = "cumprod"  # "cumprod" (monotone) or "independent" per-block uniforms
-    w_state: float = 3.0
-    w_action: float = 1.0
-    w_sigreg: float = 0.09
-    sigreg_projections: int = 1024
+    chain: Literal["cumprod", "independent"] = "cumprod"  # per-block tau: monotone or i.i.d.
+    w_state: float = 3.0  # weight of the state-axis (bridge) loss
+    w_action: float = 1.0  # weight of the action-axis (flow) loss
+    w_sigreg: float = 0.09  # weight of SIGReg against collapse
+    sigreg_projections: int = 1024  # random directions of the SIGReg statistic
     w_decoder: float = 0.0  # >0 trains the visualisation decoder on detached predictions
 
 
@@ -39,16 +42,16 @@ WEIGHTS = ("w_state", "w_action", "w_sigreg", "w_decoder")
 
 @dataclass
 class TrainConfig:
-    batch_size: int = 128
-    lr: float = 3e-4
-    weight_decay: float = 1e-3
-    warmup_frac: float = 0.01
-    grad_clip: float = 1.0
-    steps: int = 0  # 0: derive from epochs
-    epochs: float = 10.0
-    log_every: int = 10
-    ckpt_every: int = 500
-    seed: int = 11
+    batch_size: int = 128  # clips per step (global, over all ranks)
+    lr: float = 3e-4  # AdamW peak learning rate
+    weight_decay: float = 1e-3  # AdamW weight decay
+    warmup_frac: float = 0.01  # linear warm-up share of the run, then cosine to 0
+    grad_clip: float = 1.0  # max gradient norm
+    steps: int = 0  # training steps; 0: derive from epochs
+    epochs: float = 10.0  # passes over the clips, used when steps is 0
+    log_every: int = 10  # steps between rows of metrics.csv
+    ckpt_every: int = 500  # steps between checkpoints
+    seed: int = 11  # seeds weights, batches and every noise draw
 
 
 # Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
@@ -66,15 +69,16 @@ class PlanConfig:
     """Inference defaults (SPEC section 3)."""
 
     horizon: int = 5  # action tokens per plan
-    candidates: int = 300
-    elites: int = 30
+    candidates: int = 300  # CEM samples per iteration
+    elites: int = 30  # CEM samples kept to refit mean and std
     iterations: int | None = None  # None: the env's default (ENV_PLAN_DEFAULTS), else 10
-    init_std: float = 1.0
+    init_std: float = 1.0  # CEM initial std (normalised action units)
     state_steps: int = 4  # K of the forward rollout
     action_steps: int = 2  # K Euler steps of BC / video-inverse
     history: int = 3  # clean latents kept in the rollout window
     max_rows: int = 32768  # cap on predictor rows per call (memory)
-    precision: str = "auto"  # predictor at inference: auto (bf16 on CUDA / AMX CPUs) | fp32 | bf16
+    precision: Literal["auto", "fp32", "bf16"] = "auto"  # predictor at inference (auto: bf16
+    # on CUDA and on CPUs with bf16 matrix units, else fp32)
 
     def resolved(self, env: str | None) -> PlanConfig:
         """Every None filled from the env's defaults (or the fallback); self if none is."""
@@ -112,15 +116,15 @@ class PlanConfig:
 
 @dataclass
 class Config:
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)
-    predictor: PredictorConfig = field(default_factory=PredictorConfig)
-    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
-    plan: PlanConfig = field(default_factory=PlanConfig)
-    num_frames: int = 4  # window: history 3 + 1
-    frameskip: int = 5
-    raw_action_dim: int = 2
-    preset: str = "paper"
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)  # pixels -> latent
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)  # the bridge-flow model
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)  # what training minimises
+    train: TrainConfig = field(default_factory=TrainConfig)  # optimiser and schedule
+    plan: PlanConfig = field(default_factory=PlanConfig)  # inference defaults
+    num_frames: int = 4  # frames per training clip: history 3 + the target
+    frameskip: int = 5  # env steps between frames; one action token holds this many actions
+    raw_action_dim: int = 2  # the env's action size (set from the data)
+    preset: str = "paper"  # the preset these values started from
 
     def validate(self) -> Config:
         bad = [m for m in self.objective.modes if m not in EDGES]
@@ -246,6 +250,10 @@ def _typed(value, t, key: str):
         if value is None and type(None) in options:
             return None
         (t,) = [o for o in options if o is not type(None)]
+    if typing.get_origin(t) is Literal:
+        if value not in typing.get_args(t):
+            raise ConfigError(f"{key} must be one of {list(typing.get_args(t))}, got {value!r}")
+        return value
     if typing.get_origin(t) is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{key} must be a list, got {value!r}")
@@ -306,45 +314,7 @@ def preset(name: str) -> Config:
     raise ConfigError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
 
 
-def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
-    """Apply `section.key=value` strings, e.g. `objective.modes=forward,policy`."""
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"override {item!r} must look like section.key=value")
-        key, raw = item.split("=", 1)
-        obj, parts = cfg, key.split(".")
-        for p in parts[:-1]:
-            if not hasattr(obj, p):
-                raise ConfigError(f"override {item!r}: no config section {p!r}")
-            obj = getattr(obj, p)
-        name = parts[-1]
-        if not dataclasses.is_dataclass(obj) or name not in {
-            f.name for f in dataclasses.fields(obj)
-        }:
-            raise ConfigError(f"override {item!r}: unknown key {key!r}")
-        t = typing.get_type_hints(type(obj))[name]
-        setattr(obj, name, _parse(raw, t, item))
-    return cfg.validate()
-
-
 def apply_plan(cfg: Config, plan: dict) -> Config:
     """Inference-time plan values (`eval --plan`) over a loaded config, validated by name."""
     cfg.plan = dataclasses.replace(cfg.plan, **plan)
     return cfg.validate()
-
-
-def _parse(raw: str, t, item: str):
-    try:
-        if t is bool:
-            if raw.lower() not in ("true", "false", "1", "0"):
-                raise ValueError
-            return raw.lower() in ("true", "1")
-        if typing.get_origin(t) is tuple:
-            inner = typing.get_args(t)[0]
-            return tuple(inner(x) for x in raw.split(",") if x)
-        if t in (int, float, str):
-            return t(raw)
-        return json.loads(raw)
-    except ValueError:
-        name = getattr(t, "__name__", str(t))
-        raise ConfigError(f"override {item!r}: cannot read {raw!r} as {name}") from None

@@ -24,6 +24,7 @@ class EnvSpec:
     episode_steps: int = 100  # default episode length of the collector
     env_kwargs: dict = field(default_factory=dict)
     policies: tuple[str, ...] = ()  # the collector's `policy` choices (first = default)
+    gym_id: str = ""  # its gymnasium id (`gym.make(gym_id)` once qantara.envs is imported)
 
     def make(self, **kwargs):
         cls = getattr(importlib.import_module(self.module), self.env_class)
@@ -49,7 +50,18 @@ _REGISTRY: dict[str, EnvSpec] = {}
 
 
 def register(spec: EnvSpec) -> None:
+    """Add an env to our registry and, under `spec.gym_id`, to gymnasium's."""
     _REGISTRY[spec.name] = spec
+    if spec.gym_id:
+        import gymnasium
+
+        if spec.gym_id not in gymnasium.registry:
+            gymnasium.register(
+                id=spec.gym_id,
+                entry_point=f"{spec.module}:{spec.env_class}",
+                kwargs=dict(spec.env_kwargs),
+                max_episode_steps=spec.episode_steps,
+            )
 
 
 def names() -> list[str]:
@@ -74,6 +86,7 @@ register(
         "TwoRoomEnv",
         2,
         "TwoRoom-v1 navigation, noisy door-then-target expert, episodes end on arrival",
+        gym_id="qantara/TwoRoom-v0",
     )
 )
 register(
@@ -85,6 +98,7 @@ register(
         "Push-T (DINO-WM semantics), scripted expert pushing the T to the drawn goal pose",
         episode_steps=300,
         policies=("expert", "mixed", "weak", "edges"),
+        gym_id="qantara/PushT-v0",
     )
 )
 register(
@@ -97,6 +111,7 @@ register(
         episode_steps=300,
         env_kwargs={"task": "pusht-fixed"},
         policies=("expert", "mixed", "weak", "edges"),
+        gym_id="qantara/PushTFixed-v0",
     )
 )
 register(
@@ -109,6 +124,7 @@ register(
         "(or uniform random actions)",
         episode_steps=200,
         policies=("expert", "random"),
+        gym_id="qantara/ReacherHard-v0",
     )
 )
 register(
@@ -119,5 +135,6 @@ register(
         5,
         "OGBench visual-cube-single, ogbench's plan oracle (noise 0.1, smoothing 0.5)",
         episode_steps=200,
+        gym_id="qantara/CubeSingle-v0",
     )
 )

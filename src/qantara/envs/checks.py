@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ConfigError
+
 
 def checked_action(action, dim: int, env_name: str) -> np.ndarray:
     """A flat float64 action of `dim` finite numbers, clipped to [-1, 1]; else ValueError."""
@@ -33,4 +35,16 @@ def wrap_angle(a):
 
 def step_result(obs: dict, success: bool, state: np.ndarray) -> tuple:
     """gymnasium's (obs, reward, terminated, truncated, info): reward 1 on success, no end."""
-    return obs, float(success), False, False, {"success": success, "state": state}
+    return obs, float(success), False, False, step_info(success, state)
+
+
+def step_info(success: bool, state: np.ndarray) -> dict:
+    """`is_success` is gymnasium's (and LeRobot's) key; `success` is kept for our callers."""
+    return {"success": bool(success), "is_success": bool(success), "state": state}
+
+
+def checked_render_mode(render_mode: str | None) -> str | None:
+    """Our envs render RGB arrays only (gymnasium's render_mode="rgb_array", or None)."""
+    if render_mode not in (None, "rgb_array"):
+        raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+    return render_mode

@@ -35,7 +35,7 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action, checked_state, step_result  # noqa: E402
+from .checks import checked_action, checked_render_mode, checked_state, step_info, step_result  # noqa: E402
 
 SUCCESS_RADIUS = 0.04
 CUBE_QPOS = slice(14, 17)
@@ -106,10 +106,18 @@ def simplified_descriptions() -> Path:
 class CubeEnv(gym.Env):
     """Single-cube pick-and-place from pixels; the target is not drawn."""
 
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, image_size: int = 64, look: str = "fast", render_pixels: bool = True):
+    def __init__(
+        self,
+        image_size: int = 64,
+        look: str = "fast",
+        render_pixels: bool = True,
+        render_mode: str | None = None,
+    ):
         from ogbench.manipspace.envs.cube_env import CubeEnv as OGCube
+
+        self.render_mode = checked_render_mode(render_mode)
 
         if look not in ("fast", "original"):
             raise ConfigError(f"look must be 'fast' or 'original', got {look!r}")
@@ -189,7 +197,7 @@ class CubeEnv(gym.Env):
             self.set_state(options["state"])
         if options and "goal_state" in options:
             self.set_goal_state(options["goal_state"])
-        return self._obs(), {"success": self.is_success(), "state": self.get_state()}
+        return self._obs(), step_info(self.is_success(), self.get_state())
 
     def step(self, action):
         a = checked_action(action, self.action_space.shape[0], "Cube")

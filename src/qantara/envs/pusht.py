@@ -23,7 +23,7 @@ import pymunk
 from PIL import Image, ImageDraw
 
 from ..errors import ConfigError
-from .checks import checked_action, checked_state, wrap_angle
+from .checks import checked_action, checked_render_mode, checked_state, step_info, wrap_angle
 
 BOARD = 512.0
 AGENT_RADIUS = 15.0
@@ -80,7 +80,7 @@ def coverage(block_pose, goal_pose=FIXED_GOAL) -> float:
 
 
 class PushTEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -88,7 +88,9 @@ class PushTEnv(gym.Env):
         task: str = "pusht",
         draw_goal: bool = True,
         render_pixels: bool = True,
+        render_mode: str | None = None,
     ):
+        self.render_mode = checked_render_mode(render_mode)
         if task not in ("pusht", "pusht-fixed"):
             raise ConfigError(f"task must be 'pusht' or 'pusht-fixed', got {task!r}")
         self.image_size, self.task, self.draw_goal = int(image_size), task, draw_goal
@@ -267,7 +269,7 @@ class PushTEnv(gym.Env):
         return {"pixels": px, "proprio": s[[0, 1, 5, 6]].astype(np.float32)}
 
     def _info(self) -> dict:
-        return {"success": self.is_success(), "state": self.get_state()}
+        return step_info(self.is_success(), self.get_state())
 
 
 # -- collectors -------------------------------------------------------------------

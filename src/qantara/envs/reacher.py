@@ -28,14 +28,21 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action, checked_state, step_result, wrap_angle  # noqa: E402
+from .checks import (  # noqa: E402
+    checked_action,
+    checked_render_mode,
+    checked_state,
+    step_info,
+    step_result,
+    wrap_angle,
+)
 
 LINK = 0.12  # both links (body offsets in reacher.xml)
 TOLERANCE = 0.05  # rad, per joint
 
 
 class ReacherEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(
         self,
@@ -44,8 +51,11 @@ class ReacherEnv(gym.Env):
         fast_render: bool = True,
         render_pixels: bool = True,
         draw_target: bool = False,
+        render_mode: str | None = None,
     ):
         from dm_control import suite
+
+        self.render_mode = checked_render_mode(render_mode)
 
         self._env = suite.load("reacher", "hard", task_kwargs={"random": 0})
         self.physics = self._env.physics
@@ -105,7 +115,7 @@ class ReacherEnv(gym.Env):
             self.set_state(options["state"])
         if options and "goal_state" in options:
             self.set_goal_state(options["goal_state"])
-        return self._obs(), {"success": self.is_success(), "state": self.get_state()}
+        return self._obs(), step_info(self.is_success(), self.get_state())
 
     def step(self, action):
         a = checked_action(action, 2, "Reacher")

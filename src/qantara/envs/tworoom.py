@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..errors import ConfigError
-from .checks import checked_action, checked_state
+from .checks import checked_action, checked_render_mode, checked_state, step_info
 
 WORLD = 224.0  # board side, in TwoRoom-v1's units (pixels of its 224 px canvas)
 
@@ -108,9 +108,16 @@ class TwoRoomEnv(gym.Env):
     State (what `set_state` takes and the dataset records): the agent xy.
     """
 
-    metadata = {"render_modes": ["rgb_array"]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, image_size: int = 64, max_episode_steps: int = 100, layout=None):
+    def __init__(
+        self,
+        image_size: int = 64,
+        max_episode_steps: int = 100,
+        layout=None,
+        render_mode: str | None = None,
+    ):
+        self.render_mode = checked_render_mode(render_mode)
         if image_size < 16:
             raise ConfigError(f"image_size must be >= 16, got {image_size}")
         self.layout = layout or TwoRoomLayout()
@@ -206,7 +213,7 @@ class TwoRoomEnv(gym.Env):
 
     def _info(self) -> dict:
         success = self.is_success()
-        return {"success": success, "is_success": success, "state": self.get_state()}
+        return step_info(success, self.get_state())
 
 
 class TwoRoomExpert:

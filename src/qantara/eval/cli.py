@@ -2,23 +2,30 @@
 
 from __future__ import annotations
 
-import typing
-
 from ..errors import ConfigError
 
 
-def parse_plan(items: list[str]) -> dict:
-    """`key=value` overrides of PlanConfig, typed by its fields (the train overrides' parser)."""
-    from ..config import PlanConfig, _parse
+def plan_from_flags(checkpoint_path: str, flags: list[str]) -> dict:
+    """`--plan.key VALUE` flags over the checkpoint's plan -> the values that change."""
+    import dataclasses
 
-    types = typing.get_type_hints(PlanConfig)
-    out = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or key not in types:
-            raise ConfigError(f"--plan {item!r}: expected key=value with key in {sorted(types)}")
-        out[key] = _parse(raw, types[key], f"--plan {item}")
-    return out
+    from .. import checkpoint
+    from ..config import Config
+    from ..config_cli import parse_flags
+
+    bad = [f for f in flags if f.startswith("--") and not f.startswith("--plan.")]
+    if bad:
+        raise ConfigError(f"eval takes plan.* config flags only, got {bad[0]}")
+    doc = checkpoint.read_doc(checkpoint_path)
+    base = Config.from_json(doc["config"])
+    base.plan = base.plan.resolved(doc.get("meta", {}).get("dataset_attrs", {}).get("env"))
+    new = parse_flags(base, flags, "qantara eval").plan
+    old = base.plan
+    return {
+        f.name: getattr(new, f.name)
+        for f in dataclasses.fields(new)
+        if getattr(new, f.name) != getattr(old, f.name)
+    }
 
 
 def cmd_eval(args) -> int:
@@ -29,9 +36,7 @@ def cmd_eval(args) -> int:
     t0 = time.perf_counter()
 
     names = ["cem", "bc", "video_inverse"] if args.paradigm == "all" else [args.paradigm]
-    plan = parse_plan(args.plan)
-    if args.precision:
-        plan["precision"] = args.precision
+    plan = plan_from_flags(args.checkpoint, args.config_flags)
     seeds = tuple(range(args.seed, args.seed + args.eval_seeds))
     res = evaluate(
         args.checkpoint,
@@ -61,7 +66,14 @@ def cmd_demo(args) -> int:
 
 
 def add_commands(sub) -> None:
-    e = sub.add_parser("eval", help="evaluate a checkpoint's paradigms (LeWM-suite protocol)")
+    e = sub.add_parser(
+        "eval",
+        help="evaluate a checkpoint's paradigms (LeWM-suite protocol)",
+        allow_abbrev=False,
+        description="Evaluate a checkpoint. Any plan value is a flag, --plan.key VALUE (e.g. "
+        "--plan.candidates 100 --plan.precision fp32; `qantara train --help` lists them); "
+        "unset keys keep the checkpoint's.",
+    )
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--data", required=True, help="dataset whose episodes give starts and goals")
     e.add_argument("--paradigm", choices=["cem", "bc", "video_inverse", "all"], default="all")
@@ -77,13 +89,7 @@ def add_commands(sub) -> None:
         help="batch-1 episodes timed per paradigm after one warm-up (0: skip the latency run)",
     )
     e.add_argument("--full-recompute", action="store_true", help="reference rollout, no cache")
-    e.add_argument("--plan", nargs="*", default=[], help="plan.key=value, e.g. candidates=100")
-    e.add_argument(
-        "--precision",
-        choices=["auto", "fp32", "bf16"],
-        help="predictor precision at inference (default: the checkpoint's plan.precision)",
-    )
-    e.set_defaults(fn=cmd_eval)
+    e.set_defaults(fn=cmd_eval, takes_config_flags=True)
 
     d = sub.add_parser("demo", help="collect Two-Room, train the cpu preset, evaluate all three")
     d.add_argument("--out", default="runs/demo")

@@ -45,6 +45,7 @@ def evaluate(
         "episodes_per_seed": episodes,
         "eval_seeds": list(seeds),
         "plan": dataclasses.asdict(cfg.plan),
+        "config": cfg.to_json(),  # the checkpoint's, with the plan as evaluated
         "paradigms": {},
     }
     for name in paradigms:

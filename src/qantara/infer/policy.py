@@ -1,7 +1,8 @@
 """One policy interface over a checkpoint, three paradigms chosen at run time.
 
-`Policy.act(pixels, goal_pixels)` takes a batch of observations (one per
-parallel episode) and returns one raw env action each; it hides the action
+`Policy.act(obs, goal)` takes a batch of observations (one per parallel
+episode; or one observation, or an env's observation dict) and returns one raw
+env action each; it hides the action
 queue (a CEM plan covers horizon x frameskip steps, a BC / video-inverse call
 one frameskip chunk) and the context of past latents. Actions leave the
 policy de-normalised with the dataset statistics and clipped to the bounds
@@ -253,6 +254,32 @@ class Policy:
         self.high = None if action_high is None else np.asarray(action_high, np.float32)
         self.reset(0)
 
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path,
+        paradigm: str = "cem",
+        device: str = "cpu",
+        action_low=None,
+        action_high=None,
+        cached: bool = True,
+        **plan,
+    ) -> Policy:
+        """A policy from a checkpoint folder (or run directory), in two lines:
+
+            policy = Policy.from_checkpoint("checkpoints/tworoom-cpu-s11", paradigm="bc")
+            action = policy.act(obs["pixels"])          # cem also needs goal=goal_pixels
+
+        `plan` keys (candidates=100, precision="fp32", ...) override the checkpoint's plan;
+        `action_low` / `action_high` clip actions to the env's bounds.
+        """
+        from ..checkpoint import load
+        from ..config import apply_plan
+
+        model, cfg, norm, _ = load(path, map_location=device)
+        cfg = apply_plan(cfg, plan)
+        return cls(model, cfg, norm, paradigm, action_low, action_high, device, cached)
+
     @property
     def needs_goal(self) -> bool:
         return self.paradigm.needs_goal
@@ -281,14 +308,18 @@ class Policy:
         self.a_hist = torch.cat([self.a_hist, self.executed[:, -1:]], 1)[:, -(keep - 1) :]
 
     @torch.inference_mode()
-    def act(
-        self, pixels: np.ndarray, goal_pixels: np.ndarray | None = None, active=None
-    ) -> np.ndarray:
-        """pixels (E, H, W, 3) uint8 -> raw actions (E, raw_A) float32.
+    def act(self, obs, goal=None, active=None) -> np.ndarray:
+        """obs: pixels (E, H, W, 3) uint8 -> raw actions (E, raw_A) float32.
 
-        active (E,) bool, optional: episodes that still need actions (e.g. not yet
-        solved); a new plan is computed only for them, the others get zero tokens.
+        One observation (H, W, 3), or an env's observation dict with "pixels", gives one
+        action (raw_A,). `goal`: the goal frame(s), same shapes, for goal-conditioned
+        paradigms (cem). `active` (E,) bool, optional: episodes that still need actions
+        (e.g. not yet solved); a new plan is computed only for them, the others get zeros.
         """
+        pixels, goal_pixels = _pixels(obs), None if goal is None else _pixels(goal)
+        if pixels.ndim == 3:  # one observation
+            goal_pixels = None if goal_pixels is None else goal_pixels[None]
+            return self.act(pixels[None], goal_pixels, active)[0]
         if not self.queue:
             if self.needs_goal and goal_pixels is None:
                 raise ValueError(f"paradigm {self.paradigm.name!r} needs goal_pixels")
@@ -319,3 +350,17 @@ class Policy:
         return torch.as_tensor(
             tok.reshape(E, -1, self.cfg.predictor.action_dim), device=self.device
         )
+
+
+def _pixels(obs) -> np.ndarray:
+    """Pixels from an array or from an env's observation dict."""
+    if isinstance(obs, dict):
+        if "pixels" not in obs:
+            raise ValueError(f"an observation dict needs 'pixels', got keys {sorted(obs)}")
+        obs = obs["pixels"]
+    px = np.asarray(obs)
+    if px.dtype != np.uint8 or px.ndim not in (3, 4) or px.shape[-1] != 3:
+        raise ValueError(
+            f"pixels must be (H, W, 3) or (E, H, W, 3) uint8, got {px.shape} {px.dtype}"
+        )
+    return px

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -17,16 +18,16 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 @dataclass
 class EncoderConfig:
-    kind: str = "vit"  # "vit" (paper: ViT-tiny) or "cnn" (small strided CNN for CPU)
-    image_size: int = 224
-    patch: int = 14
-    width: int = 192
-    depth: int = 12
-    heads: int = 3
-    mlp_dim: int = 768
-    cnn_channels: tuple[int, ...] = (32, 64, 128, 256)
-    latent_dim: int = 192
-    projector_hidden: int = 2048
+    kind: Literal["vit", "cnn"] = "vit"  # vit (the paper's ViT-tiny) or cnn (strided, for CPUs)
+    image_size: int = 224  # frames are resized to this many pixels a side
+    patch: int = 14  # ViT patch side in pixels (vit only)
+    width: int = 192  # ViT token width (vit only)
+    depth: int = 12  # ViT blocks (vit only)
+    heads: int = 3  # ViT attention heads (vit only)
+    mlp_dim: int = 768  # ViT MLP hidden size (vit only)
+    cnn_channels: tuple[int, ...] = (32, 64, 128, 256)  # channels of each stride-2 stage (cnn)
+    latent_dim: int = 192  # D: size of a frame's latent z
+    projector_hidden: int = 2048  # hidden size of the BatchNorm MLP projector onto z
 
 
 def preprocess(pixels: torch.Tensor, size: int) -> torch.Tensor:

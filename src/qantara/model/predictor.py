@@ -21,15 +21,15 @@ from .layout import ACTION, STATE, block_causal_mask, block_index, interleave, m
 
 @dataclass
 class PredictorConfig:
-    latent_dim: int = 192
-    action_dim: int = 10  # one action token = frameskip x raw action dim
-    width: int = 192
-    depth: int = 6
-    heads: int = 16
-    head_dim: int = 64
-    mlp_dim: int = 2048
+    latent_dim: int = 192  # D, equal to encoder.latent_dim
+    action_dim: int = 10  # one action token = frameskip x raw action dim (set from the data)
+    width: int = 192  # transformer width
+    depth: int = 6  # transformer blocks
+    heads: int = 16  # attention heads
+    head_dim: int = 64  # size of each attention head
+    mlp_dim: int = 2048  # MLP hidden size
     head_hidden: int = 2048  # state-head MLP hidden size
-    dropout: float = 0.0
+    dropout: float = 0.0  # dropout in attention and MLP, in [0, 1)
     split_attention: bool = True  # two key-modality passes, four output projections
     residual_head: bool = True  # x_hat = z_t + head(h), zero-initialised (identity at init)
 

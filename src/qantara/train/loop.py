@@ -242,6 +242,12 @@ def train(
     writer = tb = None
     if rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
+        # the resolved config, as this run (or this resumed part of it) trains under it
+        atomic.write_json(
+            out_dir / "run_config.json",
+            {"config": cfg.to_json(), "data": str(data_path), "start_step": start},
+            indent=1,
+        )
         new_file = not metrics_path.exists() or start == 0
         if start == 0 and metrics_path.exists():
             metrics_path.unlink()
