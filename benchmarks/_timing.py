@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from qantara import atomic
+from qantara.provenance import provenance
 
 
 def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
@@ -26,5 +27,6 @@ def write_result(path, doc: dict) -> None:
     """Write `doc` as JSON (atomically: a killed run leaves the old file) and print it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {**doc, "provenance": provenance(doc.get("command"))}
     atomic.write_json(path, doc)
     print(json.dumps(doc, indent=2))

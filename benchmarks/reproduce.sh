@@ -35,6 +35,9 @@ $P benchmarks/rows_per_call.py --rows 3000 15000 --repeats 2
 $P benchmarks/compile_cpu.py --preset cpu --repeats 3
 $P benchmarks/train_throughput.py --repeats 3
 
+# the core install (no simulators): Two-Room end to end in a fresh venv
+bash benchmarks/core_install.sh
+
 # reliability: 10 SIGKILLs and resumes against an uninterrupted run; fuzzed inputs
 $P benchmarks/kill_resume.py --kills 10 --steps 150 --ckpt-every 10
 $P benchmarks/fuzz.py --cases 800

@@ -58,6 +58,9 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
     ratio = cem["latency_ms_per_step"] / bc["latency_ms_per_step"]
     assert doc["latency_ratio_cem_over_bc"] == ratio
     assert doc["plan"]["iterations"] == 2 and doc["config"]["plan"] == doc["plan"]
+    prov = doc["provenance"]  # what made it: code, packages, machine, command
+    assert prov["command"] == doc["command"] and prov["packages"]["torch"]
+    assert {"git_commit", "git_dirty", "cpu", "torch_threads", "device"} <= set(prov)
     run_config = json.loads((tmp_path / "run" / "run_config.json").read_text())
     assert run_config["config"]["train"]["steps"] == doc["config"]["train"]["steps"]
     assert (tmp_path / "ep.gif").stat().st_size > 0 and out.with_suffix(".md").exists()

@@ -30,9 +30,8 @@ def test_gym_make_builds_each_env_and_the_env_checker_passes(gym_id):
     assert isinstance(info["is_success"], bool) and reward == float(info["is_success"])
     frame = env.render()
     assert frame.shape == obs["pixels"].shape and frame.dtype == np.uint8
-    assert env.spec.max_episode_steps == qantara.envs.spec(
-        [n for n in qantara.envs.names() if qantara.envs.spec(n).gym_id == gym_id][0]
-    ).episode_steps
+    (ours,) = [n for n in qantara.envs.names() if qantara.envs.spec(n).gym_id == gym_id]
+    assert env.spec.max_episode_steps == qantara.envs.spec(ours).episode_steps
     env.close()
 
 

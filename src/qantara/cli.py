@@ -13,8 +13,9 @@ from .errors import ConfigError, QantaraError
 
 def _write_json(path: str | Path, doc: dict) -> None:
     from .atomic import write_json
+    from .provenance import provenance
 
-    write_json(path, doc)
+    write_json(path, {**doc, "provenance": provenance(doc.get("command"))})
 
 
 def cmd_collect(args) -> int:

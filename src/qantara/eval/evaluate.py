@@ -13,6 +13,7 @@ from .. import atomic, checkpoint, envs
 from ..config import apply_plan
 from ..errors import ConfigError
 from ..infer.policy import PARADIGMS, Policy
+from ..provenance import provenance
 from .protocol import load_eval_data, measure_latency, run_episodes
 
 
@@ -196,5 +197,6 @@ def markdown_table(result: dict) -> str:
 def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    result = {**result, "provenance": provenance(result.get("command"))}
     atomic.write_json(path, result)
     atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")

@@ -25,6 +25,7 @@ from ..data.clips import ClipDataset
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.layers import aux_group
 from ..model.world_model import WorldModel
+from ..provenance import provenance
 from .objective import decoder_loss, predictor_loss, sigreg_loss
 
 
@@ -245,7 +246,12 @@ def train(
         # the resolved config, as this run (or this resumed part of it) trains under it
         atomic.write_json(
             out_dir / "run_config.json",
-            {"config": cfg.to_json(), "data": str(data_path), "start_step": start},
+            {
+                "config": cfg.to_json(),
+                "data": str(data_path),
+                "start_step": start,
+                "provenance": provenance(),
+            },
             indent=1,
         )
         new_file = not metrics_path.exists() or start == 0

@@ -1,0 +1,26 @@
+"""Qantara: multi-paradigm JEPA world models.
+
+    import qantara
+    model, cfg, normaliser, doc = qantara.load_checkpoint("checkpoints/tworoom-cpu-s11")
+    policy = qantara.Policy.from_checkpoint("checkpoints/tworoom-cpu-s11", paradigm="bc")
+
+Submodules import torch; `import qantara` alone does not.
+"""
+
+__version__ = "0.1.0"
+__all__ = ["Policy", "load_checkpoint"]
+
+
+def load_checkpoint(path, device: str = "cpu"):
+    """-> (WorldModel in eval mode, Config, Normaliser, the checkpoint's JSON doc)."""
+    from .checkpoint import load
+
+    return load(path, map_location=device)
+
+
+def __getattr__(name: str):
+    if name == "Policy":
+        from .infer.policy import Policy
+
+        return Policy
+    raise AttributeError(f"module 'qantara' has no attribute {name!r}")

@@ -1,0 +1,179 @@
+"""`qantara collect | inspect | train | eval | demo | bench`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from .errors import ConfigError, QantaraError
+
+
+def _write_json(path: str | Path, doc: dict) -> None:
+    from .atomic import write_json
+    from .provenance import provenance
+
+    write_json(path, {**doc, "provenance": provenance(doc.get("command"))})
+
+
+def cmd_collect(args) -> int:
+    from .data.collect import collect
+
+    kw = {"render_every": args.render_every} if args.render_every else {}
+    if args.policy:
+        kw["policy"] = args.policy
+    env_kwargs = {}
+    if args.look:
+        if args.env != "cube":
+            raise ConfigError(f"--look is Cube's option, not {args.env}'s")
+        env_kwargs["look"] = args.look
+    stats = collect(
+        args.env,
+        args.episodes,
+        args.out,
+        seed=args.seed,
+        workers=args.workers,
+        image_size=args.image_size,
+        max_steps=args.max_steps,
+        collector_kwargs=kw,
+        env_kwargs=env_kwargs,
+    )
+    print(
+        f"wrote {args.out}: {stats['episodes']} episodes, {stats['env_steps']} env steps in "
+        f"{stats['seconds']:.1f} s ({stats['env_steps_per_s']:.0f} steps/s)"
+    )
+    if args.results:
+        _write_json(args.results, {"command": args.command_line, **stats})
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    from .data import describe
+
+    print(describe(args.path))
+    return 0
+
+
+def cmd_train(args) -> int:
+    from . import checkpoint
+    from .config import Config, preset
+    from .config_cli import merged, parse_flags, read_config_file
+    from .train.loop import train
+
+    resuming = args.resume and args.out and (Path(args.out) / "latest").exists()
+    if resuming:
+        # the checkpoint's config is the run's; values given here are checked against it
+        base = Config.from_json(checkpoint.read_doc(args.out)["config"])
+        if args.preset is not None and args.preset != base.preset:
+            raise ConfigError(
+                f"--resume: {args.out} was trained with --preset {base.preset}, not {args.preset}"
+            )
+    else:
+        base = preset(args.preset or "cpu")
+    if args.help:
+        print(args.parser.format_help())
+        print("config keys (defaults: the preset's, or the resumed run's):")
+        parse_flags(base, [], "qantara train", help_only=True)
+    if not args.data or not args.out:
+        raise ConfigError("train needs --data PATH and --out DIR (see qantara train --help)")
+    if args.config:
+        base = merged(base, read_config_file(args.config), args.config)
+    flags = list(args.config_flags)
+    if args.steps is not None:
+        flags += ["--train.steps", str(args.steps)]
+    if args.epochs is not None:
+        flags += ["--train.epochs", str(args.epochs), "--train.steps", "0"]
+    if args.seed is not None:
+        flags += ["--train.seed", str(args.seed)]
+    cfg = parse_flags(base, flags, "qantara train")
+    summary = train(
+        args.data, cfg, args.out, resume=args.resume, allow_config_change=args.allow_config_change
+    )
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from . import envs
+
+    p = argparse.ArgumentParser(prog="qantara", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    c = sub.add_parser("collect", help="generate an offline dataset with a scripted collector")
+    c.add_argument("env", choices=envs.names())
+    c.add_argument("--episodes", type=int, required=True)
+    c.add_argument("--out", required=True)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--workers", type=int, default=2)
+    c.add_argument("--image-size", type=int, default=64)
+    c.add_argument("--max-steps", type=int, help="episode length (default: the env's)")
+    c.add_argument(
+        "--render-every",
+        type=int,
+        help="cube: render only rows with step %% k == 0 (the frames clips with frameskip k read)",
+    )
+    c.add_argument(
+        "--policy",
+        help="the collector: pusht expert|mixed|weak|edges (default expert), "
+        "reacher expert|random (default expert)",
+    )
+    c.add_argument(
+        "--look", choices=["fast", "original"], help="cube: fast (default) or ogbench's picture"
+    )
+    c.add_argument("--results", help="also write the collection rate to this JSON file")
+    c.set_defaults(fn=cmd_collect)
+
+    i = sub.add_parser("inspect", help="print a dataset's episodes, columns, shapes, dtypes")
+    i.add_argument("path")
+    i.set_defaults(fn=cmd_inspect)
+
+    t = sub.add_parser(
+        "train",
+        help="train a world model on one dataset",
+        add_help=False,
+        allow_abbrev=False,
+        description="Train a world model. Any config key is a flag, --section.key VALUE "
+        "(e.g. --objective.gamma 0.5 --objective.modes forward policy); --help lists them all.",
+    )
+    t.add_argument("-h", "--help", action="store_true", help="this help and every config key")
+    t.add_argument("--data", help="the training dataset (HDF5)")
+    t.add_argument("--out", help="the run directory (checkpoints, metrics.csv)")
+    t.add_argument("--preset", choices=["cpu", "paper"], help="default: cpu (or the resumed run's)")
+    t.add_argument("--config", help="a YAML or JSON file of config keys, applied before the flags")
+    t.add_argument("--steps", type=int, help="= --train.steps")
+    t.add_argument("--epochs", type=float, help="= --train.epochs (and --train.steps 0)")
+    t.add_argument("--seed", type=int, help="= --train.seed")
+    t.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoint, under its config"
+    )
+    t.add_argument(
+        "--allow-config-change",
+        action="store_true",
+        help="with --resume: continue with values that differ from the checkpoint's",
+    )
+    t.set_defaults(fn=cmd_train, parser=t, takes_config_flags=True)
+
+    try:
+        from .eval.cli import add_commands
+
+        add_commands(sub)
+    except ImportError:
+        pass
+
+    argv = sys.argv[1:] if argv is None else argv
+    args, rest = p.parse_known_args(argv)
+    if rest and not getattr(args, "takes_config_flags", False):
+        p.error(f"unrecognized arguments: {' '.join(rest)}")
+    args.config_flags = rest  # --section.key VALUE, typed by config_cli
+    args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
+    try:
+        return args.fn(args)
+    except QantaraError as e:  # bad input: one line; anything else is a bug, with traceback
+        print(f"qantara {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

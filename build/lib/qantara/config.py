@@ -1,0 +1,320 @@
+"""Typed configuration: model, objective, training and planning, with presets per scale.
+
+`paper` is the published recipe (ViT-tiny at 224 px, ~21.5M parameters, GPU);
+`cpu` is sized by measurement so that training and 50-episode evaluations fit
+a 2-core machine (see benchmarks/ and the README). Every ablation of the paper
+is a value here, not an `if` in the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import types
+import typing
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+from .errors import ConfigError
+from .model.encoder import EncoderConfig
+from .model.layout import EDGES, PAPER_MODES
+from .model.predictor import PredictorConfig
+
+Mode = Literal["forward", "policy", "inverse", "video", "joint", "uniform"]  # layout.EDGES
+
+
+@dataclass
+class ObjectiveConfig:
+    modes: tuple[Mode, ...] = PAPER_MODES  # training modes, sampled uniformly per clip
+    gamma: float = 1.0  # Brownian-bridge noise scale
+    bridge: bool = True  # False: Gaussian source on the state axis (ablation)
+    chain: Literal["cumprod", "independent"] = "cumprod"  # per-block tau: monotone or i.i.d.
+    w_state: float = 3.0  # weight of the state-axis (bridge) loss
+    w_action: float = 1.0  # weight of the action-axis (flow) loss
+    w_sigreg: float = 0.09  # weight of SIGReg against collapse
+    sigreg_projections: int = 1024  # random directions of the SIGReg statistic
+    w_decoder: float = 0.0  # >0 trains the visualisation decoder on detached predictions
+
+
+WEIGHTS = ("w_state", "w_action", "w_sigreg", "w_decoder")
+
+
+@dataclass
+class TrainConfig:
+    batch_size: int = 128  # clips per step (global, over all ranks)
+    lr: float = 3e-4  # AdamW peak learning rate
+    weight_decay: float = 1e-3  # AdamW weight decay
+    warmup_frac: float = 0.01  # linear warm-up share of the run, then cosine to 0
+    grad_clip: float = 1.0  # max gradient norm
+    steps: int = 0  # training steps; 0: derive from epochs
+    epochs: float = 10.0  # passes over the clips, used when steps is 0
+    log_every: int = 10  # steps between rows of metrics.csv
+    ckpt_every: int = 500  # steps between checkpoints
+    seed: int = 11  # seeds weights, batches and every noise draw
+
+
+# Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
+# Push-T, 10 elsewhere). A PlanConfig value left at None takes the entry of the environment
+# whose data the checkpoint was trained on; a value set explicitly always wins.
+ENV_PLAN_DEFAULTS: dict[str, dict] = {
+    "pusht": {"iterations": 30},
+    "pusht-fixed": {"iterations": 30},
+}
+PLAN_FALLBACK = {"iterations": 10}  # any other environment, or none known
+
+
+@dataclass
+class PlanConfig:
+    """Inference defaults (SPEC section 3)."""
+
+    horizon: int = 5  # action tokens per plan
+    candidates: int = 300  # CEM samples per iteration
+    elites: int = 30  # CEM samples kept to refit mean and std
+    iterations: int | None = None  # None: the env's default (ENV_PLAN_DEFAULTS), else 10
+    init_std: float = 1.0  # CEM initial std (normalised action units)
+    state_steps: int = 4  # K of the forward rollout
+    action_steps: int = 2  # K Euler steps of BC / video-inverse
+    history: int = 3  # clean latents kept in the rollout window
+    max_rows: int = 32768  # cap on predictor rows per call (memory)
+    precision: Literal["auto", "fp32", "bf16"] = "auto"  # predictor at inference (auto: bf16
+    # on CUDA and on CPUs with bf16 matrix units, else fp32)
+
+    def resolved(self, env: str | None) -> PlanConfig:
+        """Every None filled from the env's defaults (or the fallback); self if none is."""
+        table = {**PLAN_FALLBACK, **ENV_PLAN_DEFAULTS.get(env or "", {})}
+        fill = {k: v for k, v in table.items() if getattr(self, k) is None}
+        return dataclasses.replace(self, **fill) if fill else self
+
+    def validate(self, num_frames: int) -> None:
+        """Every value in range, by name; `history` must fit the training window."""
+        counts = ("horizon", "candidates", "elites", "iterations", "state_steps", "action_steps")
+        for name in (*counts, "history", "max_rows"):
+            v = getattr(self, name)
+            if v is None and name == "iterations":  # the env's default, resolved at load
+                continue
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ConfigError(f"plan.{name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.init_std, int | float) or not self.init_std > 0:
+            raise ConfigError(f"plan.init_std must be a number > 0, got {self.init_std!r}")
+        if self.elites > self.candidates:
+            raise ConfigError(
+                f"plan.elites ({self.elites}) must not exceed plan.candidates ({self.candidates})"
+            )
+        if self.elites < 2:
+            raise ConfigError(f"plan.elites must be >= 2 to refit a std, got {self.elites}")
+        if self.history > num_frames - 1:
+            raise ConfigError(
+                f"plan.history ({self.history}) must be within the training window: at most "
+                f"num_frames - 1 = {num_frames - 1} clean latents before the target block"
+            )
+        if self.precision not in ("auto", "fp32", "bf16"):
+            raise ConfigError(
+                f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.precision!r}"
+            )
+
+
+@dataclass
+class Config:
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)  # pixels -> latent
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)  # the bridge-flow model
+    objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)  # what training minimises
+    train: TrainConfig = field(default_factory=TrainConfig)  # optimiser and schedule
+    plan: PlanConfig = field(default_factory=PlanConfig)  # inference defaults
+    num_frames: int = 4  # frames per training clip: history 3 + the target
+    frameskip: int = 5  # env steps between frames; one action token holds this many actions
+    raw_action_dim: int = 2  # the env's action size (set from the data)
+    preset: str = "paper"  # the preset these values started from
+
+    def validate(self) -> Config:
+        bad = [m for m in self.objective.modes if m not in EDGES]
+        if bad or not self.objective.modes:
+            raise ConfigError(
+                f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
+                f"got {self.objective.modes}"
+            )
+        if self.objective.chain not in ("cumprod", "independent"):
+            raise ConfigError(
+                f"objective.chain must be 'cumprod' or 'independent', got {self.objective.chain!r}"
+            )
+        if self.predictor.latent_dim != self.encoder.latent_dim:
+            raise ConfigError("predictor.latent_dim must equal encoder.latent_dim")
+        if self.predictor.action_dim != self.frameskip * self.raw_action_dim:
+            raise ConfigError(
+                f"predictor.action_dim ({self.predictor.action_dim}) must be "
+                f"frameskip x raw_action_dim = {self.frameskip * self.raw_action_dim}"
+            )
+        self._check_ranges()
+        if self.num_frames < 2:
+            raise ConfigError(
+                f"num_frames must be >= 2 (a context and a target), got {self.num_frames}"
+            )
+        self.plan.validate(self.num_frames)
+        if not 0 <= self.predictor.dropout < 1 or self.objective.gamma < 0:
+            raise ConfigError("predictor.dropout must be in [0, 1) and objective.gamma >= 0")
+        if not self.objective.bridge and self.predictor.residual_head:
+            raise ConfigError(
+                "objective.bridge=false needs predictor.residual_head=false: without the bridge "
+                "the state source is noise, so there is no z_t for the head's residual to anchor "
+                "on (the paper's bridge-off ablation has both off)"
+            )
+        return self
+
+    def _check_ranges(self) -> None:
+        """Sizes >= 1, rates and weights in range, by name (a bad value fails here, not as a
+        shape error deep inside torch)."""
+        at_least_one = [
+            *(
+                (f"{sec}.{f.name}", getattr(getattr(self, sec), f.name))
+                for sec in ("encoder", "predictor")
+                for f in dataclasses.fields(getattr(self, sec))
+                if isinstance(getattr(getattr(self, sec), f.name), int)
+                and not isinstance(getattr(getattr(self, sec), f.name), bool)
+            ),
+            *((f"encoder.cnn_channels[{i}]", c) for i, c in enumerate(self.encoder.cnn_channels)),
+            ("num_frames", self.num_frames),
+            ("frameskip", self.frameskip),
+            ("raw_action_dim", self.raw_action_dim),
+            ("train.batch_size", self.train.batch_size),
+            ("train.log_every", self.train.log_every),
+            ("train.ckpt_every", self.train.ckpt_every),
+            ("objective.sigreg_projections", self.objective.sigreg_projections),
+        ]
+        for name, v in at_least_one:
+            if v < 1:
+                raise ConfigError(f"{name} must be >= 1, got {v}")
+        if not self.encoder.cnn_channels:
+            raise ConfigError("encoder.cnn_channels must list at least one layer's channels")
+        if self.encoder.kind not in ("vit", "cnn"):
+            raise ConfigError(f"encoder.kind must be 'vit' or 'cnn', got {self.encoder.kind!r}")
+        if self.encoder.kind == "vit" and self.encoder.image_size % self.encoder.patch:
+            raise ConfigError(
+                f"encoder.image_size {self.encoder.image_size} is not a multiple of "
+                f"encoder.patch {self.encoder.patch}"
+            )
+        if self.encoder.kind == "vit" and self.encoder.width % self.encoder.heads:
+            raise ConfigError(
+                f"encoder.width {self.encoder.width} is not divisible by encoder.heads "
+                f"{self.encoder.heads}"
+            )
+        for sec in ("encoder", "predictor", "objective", "train", "plan"):
+            for f in dataclasses.fields(getattr(self, sec)):
+                v = getattr(getattr(self, sec), f.name)
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ConfigError(f"{sec}.{f.name} must be a finite number, got {v!r}")
+        t, o = self.train, self.objective
+        for name, v, ok, want in [
+            ("train.steps", t.steps, t.steps >= 0, ">= 0"),
+            ("train.seed", t.seed, t.seed >= 0, ">= 0"),
+            ("train.epochs", t.epochs, t.epochs > 0, "> 0"),
+            ("train.lr", t.lr, t.lr > 0, "> 0"),
+            ("train.weight_decay", t.weight_decay, t.weight_decay >= 0, ">= 0"),
+            ("train.warmup_frac", t.warmup_frac, 0 <= t.warmup_frac <= 1, "in [0, 1]"),
+            ("train.grad_clip", t.grad_clip, t.grad_clip > 0, "> 0"),
+            *((f"objective.{w}", getattr(o, w), getattr(o, w) >= 0, ">= 0") for w in WEIGHTS),
+        ]:
+            if not ok:
+                raise ConfigError(f"{name} must be {want}, got {v!r}")
+
+    def with_action_dim(self, raw_action_dim: int) -> Config:
+        self.raw_action_dim = raw_action_dim
+        self.predictor.action_dim = self.frameskip * raw_action_dim
+        return self
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> Config:
+        return _build(cls, d).validate()
+
+
+def config_differences(a: dict, b: dict, prefix: str = "") -> list[tuple[str, object, object]]:
+    """(key, value in a, value in b) for every leaf where two config JSON dicts differ."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += config_differences(va, vb, f"{prefix}{k}.")
+        elif json.loads(json.dumps(va)) != json.loads(json.dumps(vb)):
+            out.append((f"{prefix}{k}", va, vb))
+    return out
+
+
+def _typed(value, t, key: str):
+    """`value` read from JSON as type `t`, or a ConfigError naming the key."""
+    if dataclasses.is_dataclass(t):
+        return _build(t, value, key + ".")
+    if typing.get_origin(t) in (typing.Union, types.UnionType):
+        options = typing.get_args(t)
+        if value is None and type(None) in options:
+            return None
+        (t,) = [o for o in options if o is not type(None)]
+    if typing.get_origin(t) is Literal:
+        if value not in typing.get_args(t):
+            raise ConfigError(f"{key} must be one of {list(typing.get_args(t))}, got {value!r}")
+        return value
+    if typing.get_origin(t) is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key} must be a list, got {value!r}")
+        inner = typing.get_args(t)[0]
+        return tuple(_typed(v, inner, f"{key}[{i}]") for i, v in enumerate(value))
+    ok = {
+        bool: isinstance(value, bool),
+        int: isinstance(value, int) and not isinstance(value, bool),
+        float: isinstance(value, int | float) and not isinstance(value, bool),
+        str: isinstance(value, str),
+    }[t]
+    if not ok:
+        raise ConfigError(f"{key} must be {t.__name__}, got {value!r}")
+    if t is float:
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} must be a finite number, got {value!r}")
+        return float(value)
+    return value
+
+
+def _build(cls, d: dict, prefix: str = ""):
+    """A config dataclass from its JSON dict, every value type-checked; absent keys keep
+    their defaults, unknown keys are an error."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a mapping, got {d!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ConfigError(f"unknown config key {prefix}{unknown[0]} (known: {sorted(names)})")
+    kw = {k: _typed(v, hints[k], prefix + k) for k, v in d.items()}
+    return cls(**kw)
+
+
+def preset(name: str) -> Config:
+    """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores)."""
+    if name == "paper":
+        return Config(preset="paper").validate()
+    if name == "cpu":
+        D = 64
+        cfg = Config(
+            preset="cpu",
+            encoder=EncoderConfig(
+                kind="cnn",
+                image_size=64,
+                cnn_channels=(16, 32, 64, 128),
+                latent_dim=D,
+                projector_hidden=512,
+            ),
+            predictor=PredictorConfig(
+                latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
+            ),
+            objective=ObjectiveConfig(sigreg_projections=256),
+            train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
+            plan=PlanConfig(state_steps=2),
+        )
+        return cfg.validate()
+    raise ConfigError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
+
+
+def apply_plan(cfg: Config, plan: dict) -> Config:
+    """Inference-time plan values (`eval --plan`) over a loaded config, validated by name."""
+    cfg.plan = dataclasses.replace(cfg.plan, **plan)
+    return cfg.validate()

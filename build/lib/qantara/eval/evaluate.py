@@ -1,0 +1,202 @@
+"""`qantara eval`: every paradigm of one checkpoint on the same starts and goals."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import atomic, checkpoint, envs
+from ..config import apply_plan
+from ..errors import ConfigError
+from ..infer.policy import PARADIGMS, Policy
+from ..provenance import provenance
+from .protocol import load_eval_data, measure_latency, run_episodes
+
+
+def evaluate(
+    ckpt: str | os.PathLike,
+    data_path: str | os.PathLike,
+    paradigms: list[str],
+    episodes: int = 50,
+    seeds: tuple[int, ...] = (0,),
+    env_name: str | None = None,
+    cached: bool = True,
+    progress: bool = True,
+    gif: str | None = None,
+    plan_overrides: dict | None = None,
+    device: str = "cpu",
+    latency_episodes: int = 5,
+) -> dict:
+    """Success rates, starts already solved, latency and throughput per paradigm.
+
+    success_rate counts every episode; success_rate_unsolved_start only those that did
+    not start inside the success region. latency_ms_per_step is the paper's figure (batch
+    1, its own short run, median over `latency_episodes` after a warm-up episode);
+    throughput_ms_per_step is the lockstep evaluation's policy time per episode step.
+    """
+    model, cfg, norm, doc = checkpoint.load(ckpt, map_location=device)
+    cfg = apply_plan(cfg, plan_overrides or {})  # e.g. elites > candidates fails here, by name
+    out: dict = {
+        "checkpoint": doc["folder"],
+        "data": str(data_path),
+        "episodes_per_seed": episodes,
+        "eval_seeds": list(seeds),
+        "plan": dataclasses.asdict(cfg.plan),
+        "config": cfg.to_json(),  # the checkpoint's, with the plan as evaluated
+        "paradigms": {},
+    }
+    for name in paradigms:
+        if name not in PARADIGMS:
+            raise ConfigError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
+    gif_frames = {}
+    for name in paradigms:
+        t_start = time.perf_counter()
+        per_seed, per_seed_unsolved, started, ms, records = [], [], [], [], []
+        latency = {}
+        for seed in seeds:
+            data = load_eval_data(data_path, starts_seed=seed, episodes=episodes)
+            env = env_name or data["env"]
+            probe = envs.make(env, image_size=data["image_size"])
+            policy = Policy(
+                model,
+                cfg,
+                norm,
+                name,
+                probe.action_space.low,
+                probe.action_space.high,
+                device=device,
+                cached=cached,
+            )
+            precision = str(policy.dtype).replace("torch.", "")
+            path = "cached" if policy.paradigm.cached else "full recompute"
+            r = run_episodes(
+                env,
+                policy,
+                data,
+                seed=seed,
+                progress=progress,
+                record=3 if gif and seed == seeds[0] else 0,
+                desc=f"{name} seed {seed}",
+            )
+            unsolved = ~r["started_solved"]
+            per_seed.append(100.0 * r["success"].mean())
+            per_seed_unsolved.append(
+                100.0 * r["success"][unsolved].mean() if unsolved.any() else None
+            )
+            started.append(int(r["started_solved"].sum()))
+            ms.append(r["ms_per_step"])
+            records += episode_records(seed, data["starts"], r)
+            out["episodes_skipped_short"] = data["starts"].skipped_episodes
+            if r["frames"]:
+                gif_frames[name] = r["frames"]
+            if latency_episodes and seed == seeds[0]:
+                n = latency_episodes + 1
+                lat_data = load_eval_data(data_path, starts_seed=seed, episodes=n)
+                latency = measure_latency(env, policy, lat_data, latency_episodes, 1, seed=seed)
+        unsolved_rates = [x for x in per_seed_unsolved if x is not None]
+        out["paradigms"][name] = {
+            "success_rate": float(np.mean(per_seed)),
+            "success_rate_std": float(np.std(per_seed)),
+            "success_rate_per_seed": per_seed,
+            "success_rate_unsolved_start": (
+                float(np.mean(unsolved_rates)) if unsolved_rates else None
+            ),
+            "success_rate_unsolved_start_per_seed": per_seed_unsolved,
+            "episodes": episodes * len(seeds),
+            "started_solved": int(sum(started)),
+            "latency_ms_per_step": latency.get("latency_ms_per_step"),
+            **{k: v for k, v in latency.items() if k != "latency_ms_per_step"},
+            "throughput_ms_per_step": float(np.mean(ms)),
+            "wall_seconds": time.perf_counter() - t_start,
+            "predictor_precision": precision,
+            "rollout": path,
+            "per_episode": records,
+        }
+    p = out["paradigms"]
+    if "cem" in p and "bc" in p and p["bc"]["latency_ms_per_step"]:
+        out["latency_ratio_cem_over_bc"] = (
+            p["cem"]["latency_ms_per_step"] / p["bc"]["latency_ms_per_step"]
+        )
+    if gif and gif_frames:
+        write_gif(gif, gif_frames)
+        out["gif"] = gif
+    return out
+
+
+def episode_records(seed: int, starts, r: dict) -> list[dict]:
+    """One record per episode: where it started, when (if ever) it succeeded, its cost."""
+    return [
+        {
+            "seed": seed,
+            "start_row": int(starts.rows[i]),
+            "episode": int(starts.episode[i]),
+            "start_step": int(starts.step[i]),
+            "started_solved": bool(r["started_solved"][i]),
+            "first_success_step": int(r["first_success"][i]) if r["success"][i] else None,
+            "env_steps": int(r["episode_steps"][i]),
+            "policy_seconds": float(r["episode_seconds"][i]),
+        }
+        for i in range(len(starts.rows))
+    ]
+
+
+def write_gif(
+    path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[np.ndarray]]], scale: int = 3
+) -> None:
+    """Rows = paradigms (labelled), columns = recorded episodes; each tile is observation | goal."""
+    import imageio.v2 as imageio
+    from PIL import Image, ImageDraw
+
+    names = list(frames_by_paradigm)
+    # an episode that is over (solved) holds its last frame
+    T = max(len(ep) for eps in frames_by_paradigm.values() for ep in eps)
+    video = []
+    for t in range(T):
+        rows = []
+        for n in names:
+            row = np.concatenate([ep[min(t, len(ep) - 1)] for ep in frames_by_paradigm[n]], 1)
+            row = row.repeat(scale, 0).repeat(scale, 1)
+            label = Image.new("RGB", (110, row.shape[0]), (255, 255, 255))
+            ImageDraw.Draw(label).text((4, 4), f"{n}\nstep {t}", fill=(0, 0, 0))
+            rows.append(np.concatenate([np.asarray(label), row], axis=1))
+        video.append(np.concatenate(rows, axis=0))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimsave(path, video, duration=0.1, loop=0)
+
+
+def markdown_table(result: dict) -> str:
+    def pct(x):
+        return "-" if x is None else f"{x:.1f}"
+
+    def ms(x):
+        return "-" if x is None else f"{x:.2f}"
+
+    lines = [
+        "| paradigm | SR (%) | SR, unsolved starts (%) | std over seeds | episodes | "
+        "started solved | latency ms / env step (batch 1) | throughput ms / env step (lockstep) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in result["paradigms"].items():
+        lines.append(
+            f"| {name} | {pct(r['success_rate'])} | {pct(r['success_rate_unsolved_start'])} | "
+            f"{r['success_rate_std']:.1f} | {r['episodes']} | {r['started_solved']} | "
+            f"{ms(r['latency_ms_per_step'])} | {ms(r['throughput_ms_per_step'])} |"
+        )
+    if "latency_ratio_cem_over_bc" in result:
+        lines.append(
+            f"\nLatency ratio CEM / BC per env step (batch 1): "
+            f"{result['latency_ratio_cem_over_bc']:.1f}x"
+        )
+    return "\n".join(lines)
+
+
+def save_result(path: str | os.PathLike, result: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    result = {**result, "provenance": provenance(result.get("command"))}
+    atomic.write_json(path, result)
+    atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")

@@ -1,0 +1,77 @@
+"""What made a result: code version, packages, machine and command, recorded in every JSON.
+
+A number is only as good as what can be said of where it came from: the commit (and
+whether the tree had uncommitted changes), the versions of the packages that compute it,
+the CPU and thread count or the GPU it ran on, and the command line.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+PACKAGES = (
+    "qantara",
+    "torch",
+    "numpy",
+    "h5py",
+    "gymnasium",
+    "safetensors",
+    "mujoco",
+    "dm_control",
+    "pymunk",
+    "ogbench",
+    "tyro",
+)
+
+
+def _git(*args: str) -> str | None:
+    root = Path(__file__).resolve().parents[2]  # the checkout, for an editable install
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def provenance(command: str | None = None) -> dict:
+    """The record stored under "provenance" in every results JSON."""
+    import torch
+
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    commit = _git("rev-parse", "HEAD")
+    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    cuda = torch.cuda.is_available()
+    return {
+        "command": command if command is not None else " ".join(sys.argv),
+        "git_commit": commit,
+        "git_dirty": None if status is None else bool(status),
+        "packages": versions,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu": cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "device": torch.cuda.get_device_name(0) if cuda else "cpu",
+    }

@@ -1,0 +1,373 @@
+"""The training loop: config, data, model, optimiser, loop. Data-parallel under torchrun.
+
+Every random draw of step s comes from a generator seeded by (seed, s) and is
+made for the global batch, so a resumed run repeats the losses of an
+uninterrupted one and N ranks compute the same update as one process.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from .. import atomic, checkpoint
+from ..config import Config, config_differences
+from ..data.clips import ClipDataset
+from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
+from ..model.layers import aux_group
+from ..model.world_model import WorldModel
+from ..provenance import provenance
+from .objective import decoder_loss, predictor_loss, sigreg_loss
+
+
+def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
+    """The checkpoint's config is the run's config; a differing value is an error naming the key
+    (or, with allow_change, the given config wins and is saved from then on)."""
+    diff = config_differences(saved, cfg.to_json())
+    if not diff:
+        return Config.from_json(saved)
+    if allow_change:
+        return cfg
+    listed = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, a, b in diff[:8])
+    raise ResumeConfigMismatch(
+        f"--resume: {out_dir} was trained with another config ({listed}); resume with the "
+        f"same values, or pass --allow-config-change to continue with the new ones"
+    )
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Keep the logged rows up to the resumed step, so a resumed run logs no row twice."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = rows[:1] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
+    buf = io.StringIO(newline="")
+    csv.writer(buf).writerows(keep)
+    atomic.write_text(path, buf.getvalue())
+
+
+def _all_ranks_agree(ok: bool, world: int) -> bool:
+    """True only if every rank says ok, so that all ranks stop together."""
+    if world == 1:
+        return ok
+    flag = torch.tensor([0.0 if ok else 1.0])
+    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+    return flag.item() == 0.0
+
+
+def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
+    """Linear warmup from 0 over warmup_frac of the run, then cosine to 0."""
+    warm = max(1, int(round(warmup_frac * total)))
+    if step < warm:
+        return peak * step / warm
+    p = (step - warm) / max(1, total - warm)
+    return peak * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
+
+
+def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray:
+    """Global batch of step `step`: consecutive slices of per-epoch permutations."""
+    start = step * global_batch
+    out = []
+    while len(out) < global_batch:
+        epoch, pos = divmod(start + len(out), n)
+        perm = np.random.default_rng([seed, epoch]).permutation(n)
+        out.extend(perm[pos : pos + global_batch - len(out)].tolist())
+    return np.asarray(out)
+
+
+def step_generator(seed: int, step: int) -> torch.Generator:
+    return torch.Generator().manual_seed(seed * 1_000_003 + step)
+
+
+def _dist_info() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def compute_losses(
+    model,
+    batch: dict,
+    cfg: Config,
+    g: torch.Generator,
+    global_batch: int,
+    row_offset: int,
+    world: int,
+) -> dict[str, torch.Tensor]:
+    """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
+
+    Under data parallelism the terms are scaled so that the mean of the ranks' gradients
+    equals the gradient of the global-batch loss.
+    """
+    module = model
+    while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
+        module = module.module
+    ocfg = cfg.objective
+    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
+    out = predictor_loss(
+        module.predictor,
+        z,
+        batch["action"],
+        ocfg,
+        g,
+        global_batch=global_batch,
+        row_offset=row_offset,
+        world=world,
+    )
+    z_all = z
+    if world > 1:
+        z_all = torch.cat(_all_gather_with_grad(z.contiguous()), 0)
+    sig = sigreg_loss(z_all, ocfg, g)
+    loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
+    terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
+    if module.decoder is not None:
+        fwd = out["forward_z_hat"]
+        if fwd is not None:
+            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
+            loss = loss + ocfg.w_decoder * dec
+            terms["decoder"] = dec
+    terms["loss"] = loss
+    return terms
+
+
+class _GatherWithGrad(torch.autograd.Function):
+    """all_gather whose backward sums every rank's gradient for this rank's slice.
+
+    (torch.distributed.nn's all_gather routes its backward through all_to_all,
+    which gave wrong gradients under gloo in our DDP equivalence test.)
+    """
+
+    @staticmethod
+    def forward(ctx, x):
+        world = dist.get_world_size()
+        parts = [torch.empty_like(x) for _ in range(world)]
+        dist.all_gather(parts, x.contiguous(), group=aux_group())
+        ctx.rank, ctx.n = dist.get_rank(), x.shape[0]
+        return torch.cat(parts, 0)
+
+    @staticmethod
+    def backward(ctx, grad):
+        grad = grad.contiguous().clone()
+        dist.all_reduce(grad, group=aux_group())
+        return grad[ctx.rank * ctx.n : (ctx.rank + 1) * ctx.n]
+
+
+def _all_gather_with_grad(x: torch.Tensor) -> list[torch.Tensor]:
+    return [_GatherWithGrad.apply(x)]
+
+
+class _EncodeWrapper(torch.nn.Module):
+    """DDP wraps one forward: the encoder call, so gradient sync sees every parameter."""
+
+    def __init__(self, model: WorldModel):
+        super().__init__()
+        self.module = model
+
+    def forward(self, pixels):
+        return self.module.encode(pixels)
+
+
+def train(
+    data_path: str | os.PathLike,
+    cfg: Config,
+    out_dir: str | os.PathLike,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+    device: str | None = None,
+    allow_config_change: bool = False,
+) -> dict:
+    """Train on one dataset file; returns a summary. `stop_after` ends early (tests, demos).
+
+    With `resume`, the run continues from its last checkpoint under that checkpoint's
+    config; a `cfg` that differs is refused unless `allow_config_change`.
+
+    Under `torchrun --nproc_per_node N` (WORLD_SIZE > 1) it joins the process
+    group (NCCL on GPU, gloo on CPU); each rank takes its slice of the global batch.
+    """
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    rank, world = _dist_info()
+    device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cuda" and world > 1:
+        torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", rank)))
+    tc = cfg.train
+    ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip)
+    cfg.with_action_dim(ds.action_dim).validate()
+    if ds.skipped_episodes and rank == 0:
+        print(
+            f"note: skipped {ds.skipped_episodes} of {len(ds.ep_len)} episodes shorter than "
+            f"one clip ({ds.span} rows)"
+        )
+    if ds.image_shape[0] != cfg.encoder.image_size:
+        print(
+            f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
+            f"{cfg.encoder.image_size} px"
+        )
+    if tc.batch_size % world:
+        raise ConfigError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
+    out_dir = Path(out_dir)
+    doc = None
+    if resume and (out_dir / "latest").exists():
+        doc = checkpoint.read_doc(out_dir)
+        cfg = _check_resume_config(doc["config"], cfg, out_dir, allow_config_change)
+        tc = cfg.train
+    total = tc.steps or max(1, int(math.ceil(tc.epochs * len(ds) / tc.batch_size)))
+    torch.manual_seed(tc.seed)
+    model = WorldModel(cfg).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    start = 0
+    if doc is not None:
+        checkpoint.load_weights(out_dir, model, map_location=device)
+        checkpoint.load_optimizer(out_dir, opt)
+        start = int(doc["step"])
+        if rank == 0:
+            print(f"resuming from {doc['folder']} at step {start}")
+    net = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        net = DDP(_EncodeWrapper(model), find_unused_parameters=False)
+    local_b = tc.batch_size // world
+    metrics_path = out_dir / "metrics.csv"
+    writer = tb = None
+    if rank == 0:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        # the resolved config, as this run (or this resumed part of it) trains under it
+        atomic.write_json(
+            out_dir / "run_config.json",
+            {
+                "config": cfg.to_json(),
+                "data": str(data_path),
+                "start_step": start,
+                "provenance": provenance(),
+            },
+            indent=1,
+        )
+        new_file = not metrics_path.exists() or start == 0
+        if start == 0 and metrics_path.exists():
+            metrics_path.unlink()
+        _truncate_metrics(metrics_path, start)
+        fcsv = open(metrics_path, "a", newline="")
+        writer = csv.writer(fcsv)
+        if new_file:
+            writer.writerow(["step", "loss", "loss_z", "loss_a", "sigreg", "lr", "seconds"])
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            tb = SummaryWriter(str(out_dir / "tb"))
+        except ImportError:  # tensorboard is optional at run time
+            tb = None
+    autocast = (
+        torch.autocast("cuda", dtype=torch.bfloat16)
+        if device == "cuda"
+        else torch.autocast("cpu", enabled=False)
+    )
+    end = total if stop_after is None else min(total, start + stop_after)
+    bar = tqdm(
+        range(start, end),
+        initial=start,
+        total=total,
+        desc="train",
+        disable=not progress or rank != 0,
+        dynamic_ncols=True,
+    )
+    t0 = time.perf_counter()
+    last = {}
+    model.train()
+    for step in bar:
+        lr = lr_at(step, total, tc.lr, tc.warmup_frac)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        idx = batch_indices(step, tc.batch_size, len(ds), tc.seed)
+        idx = idx[rank * local_b : (rank + 1) * local_b]
+        batch = {k: v.to(device, non_blocking=True) for k, v in ds.batch(idx).items()}
+        g = step_generator(tc.seed, step)
+        torch.manual_seed(tc.seed * 7919 + step * 31 + rank)  # dropout
+        with autocast:
+            terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
+        loss = terms["loss"]
+        # every rank stops on the same step, before any non-finite update is applied or saved
+        finite = bool(torch.isfinite(loss.detach()))
+        if not _all_ranks_agree(finite, world):
+            value = loss.item() if not finite else "non-finite on another rank"
+            msg = (
+                f"loss became {value} at step {step} (terms on rank {rank}: "
+                f"{ {k: float(v.detach()) for k, v in terms.items()} }); the last good checkpoint "
+                f"is kept in {out_dir}"
+            )
+            raise TrainingDiverged(msg)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        # after DDP's all-reduce the gradients, hence their norm, are the same on every rank
+        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        if not torch.isfinite(grad_norm):
+            raise TrainingDiverged(
+                f"gradient norm became {grad_norm.item()} at step {step} with a finite loss "
+                f"({loss.item():.4g}); no update was applied, the last good checkpoint is kept "
+                f"in {out_dir}"
+            )
+        opt.step()
+        done = step + 1
+        last = {k: float(v.detach()) for k, v in terms.items()}
+        if rank == 0 and (done % tc.log_every == 0 or done == end):
+            el = time.perf_counter() - t0
+            writer.writerow(
+                [
+                    done,
+                    last["loss"],
+                    last["loss_z"],
+                    last["loss_a"],
+                    last["sigreg"],
+                    lr,
+                    round(el, 2),
+                ]
+            )
+            fcsv.flush()
+            if tb is not None:
+                for k, v in last.items():
+                    tb.add_scalar(f"train/{k}", v, done)
+                tb.add_scalar("train/lr", lr, done)
+            bar.set_postfix(
+                loss=f"{last['loss']:.3f}",
+                z=f"{last['loss_z']:.3f}",
+                a=f"{last['loss_a']:.3f}",
+                sig=f"{last['sigreg']:.2f}",
+            )
+        if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
+            checkpoint.save(
+                out_dir,
+                model,
+                cfg,
+                ds.normaliser,
+                done,
+                opt,
+                meta={
+                    "data": str(data_path),
+                    "total_steps": total,
+                    "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
+                    "skipped_episodes": ds.skipped_episodes,
+                },
+            )
+    bar.close()
+    if rank == 0:
+        fcsv.close()
+        if tb is not None:
+            tb.close()
+    return {
+        "steps": end,
+        "total_steps": total,
+        "seconds": time.perf_counter() - t0,
+        "last": last,
+        "out": str(out_dir),
+    }

@@ -1,0 +1,91 @@
+"""The joint bridge-flow loss: L = w_z L_bridge + w_a L_flow + w_sig SIGReg.
+
+The interpolants live in model/interpolants.py, shared with inference.
+State axis (Brownian bridge between consecutive clean latents):
+  z~_{t+1} = (1 - tau) z_t + tau z_{t+1} + gamma sqrt(tau (1 - tau)) eps_z,
+  loss || z_hat_{t+1} - z_{t+1} ||^2 on blocks with tau_z < 1.
+Action axis (noise-to-data flow matching):
+  a~_t = tau a_t + (1 - tau) eps_a, loss || v_a - (a_t - eps_a) ||^2 on blocks with tau_a < 1.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from ..config import ObjectiveConfig
+from ..model.interpolants import flow_interpolate, flow_velocity_target, state_interpolate
+from ..model.predictor import Predictor
+from ..model.sigreg import random_projections, sigreg
+from .modes import sample_taus
+
+
+def predictor_loss(
+    predictor: Predictor,
+    z: torch.Tensor,
+    actions: torch.Tensor,
+    cfg: ObjectiveConfig,
+    g: torch.Generator,
+    global_batch: int | None = None,
+    row_offset: int = 0,
+    world: int = 1,
+) -> dict[str, torch.Tensor]:
+    """z: (B, T+1, D) clean latents; actions: (B, T, A). Replicates the batch once per mode.
+
+    Taus and noises are drawn for the whole global batch (rows row_offset ..
+    row_offset+B are this process's), and the masked means divide by global
+    counts, so data-parallel ranks reproduce the single-process loss exactly.
+    Returns the state/action losses and the forward-mode predictions (decoder).
+    """
+    B, T1, D = z.shape
+    T = T1 - 1
+    M = len(cfg.modes)
+    GB = global_batch or B
+    dev = z.device
+    tau_a, tau_z = sample_taus(cfg.modes, GB, T, g, cfg.chain == "cumprod")
+    eps_z = torch.randn(M * GB, T, D, generator=g)
+    eps_a = torch.randn(M * GB, T, actions.shape[-1], generator=g)
+    count_z = (tau_z < 1).sum().clamp_min(1) / world
+    count_a = (tau_a < 1).sum().clamp_min(1) / world
+    rows = (torch.arange(M)[:, None] * GB + row_offset + torch.arange(B)[None]).reshape(-1)
+    tau_a, tau_z = tau_a[rows].to(dev), tau_z[rows].to(dev)
+    eps_z, eps_a = eps_z[rows].to(dev, z.dtype), eps_a[rows].to(dev, z.dtype)
+    zr = z.repeat(M, 1, 1)
+    ar = actions.repeat(M, 1, 1)
+    z_prev, z_next = zr[:, :-1], zr[:, 1:]
+    tz = tau_z[..., None]
+    z_noisy = state_interpolate(z_prev, z_next, tz, cfg.gamma, eps_z, cfg.bridge)
+    a_noisy = flow_interpolate(ar, tau_a[..., None], eps_a)
+    # block 0: start token + clean z_0
+    ones = torch.ones(M * B, 1, device=dev)
+    a_slots = torch.cat([torch.zeros_like(ar[:, :1]), a_noisy], 1)
+    z_slots = torch.cat([zr[:, :1], z_noisy], 1)
+    z_anchor = torch.cat([zr[:, :1], z_prev], 1)
+    v_a, z_hat = predictor(
+        a_slots, z_slots, torch.cat([ones, tau_a], 1), torch.cat([ones, tau_z], 1), z_prev=z_anchor
+    )
+    v_a, z_hat = v_a[:, 1:], z_hat[:, 1:]
+    err_z = (z_hat.float() - z_next.float()).pow(2).mean(-1)
+    err_a = (v_a.float() - flow_velocity_target(ar, eps_a).float()).pow(2).mean(-1)
+    loss_z = (err_z * (tau_z < 1)).sum() / count_z.to(dev)
+    loss_a = (err_a * (tau_a < 1)).sum() / count_a.to(dev)
+    fwd = None
+    if "forward" in cfg.modes:
+        m = cfg.modes.index("forward")
+        fwd = z_hat[m * B : (m + 1) * B]
+    return {"loss_z": loss_z, "loss_a": loss_a, "forward_z_hat": fwd}
+
+
+def sigreg_loss(z: torch.Tensor, cfg: ObjectiveConfig, g: torch.Generator) -> torch.Tensor:
+    """SIGReg on clean latents (B, T+1, D) -> frames x batch x D, fresh projections per step."""
+    proj = random_projections(z.shape[-1], cfg.sigreg_projections, g, z.device)
+    return sigreg(z.transpose(0, 1), proj)
+
+
+def decoder_loss(decoder, z_hat_forward: torch.Tensor, target_pixels: torch.Tensor) -> torch.Tensor:
+    """MSE of decoded (detached) predicted latents to ImageNet-normalised frames 1..T."""
+    from ..model.encoder import preprocess
+
+    img = decoder(z_hat_forward.detach())
+    tgt = preprocess(target_pixels.reshape(-1, *target_pixels.shape[-3:]), img.shape[-1])
+    return F.mse_loss(img.reshape(tgt.shape), tgt)
