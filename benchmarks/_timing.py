@@ -23,6 +23,31 @@ def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
+CONFIG_FLAGS: list[str] = []  # --section.key VALUE flags given to the benchmark
+
+
+def parse_args(ap) -> object:
+    """The benchmark's own options; every other argument is a config flag
+    (`--section.key VALUE`, as for `qantara train`) applied to each preset it builds."""
+    args, flags = ap.parse_known_args()
+    CONFIG_FLAGS[:] = flags
+    from qantara.errors import ConfigError
+
+    try:
+        configured("cpu")  # a bad flag fails now, as one line naming it
+    except ConfigError as e:
+        ap.error(str(e))
+    return args
+
+
+def configured(name: str):
+    """The preset `name` with the benchmark's config flags applied."""
+    from qantara.config import preset
+    from qantara.config_cli import parse_flags
+
+    return parse_flags(preset(name), CONFIG_FLAGS, f"benchmark --preset {name}")
+
+
 def write_result(path, doc: dict) -> None:
     """Write `doc` as JSON (atomically: a killed run leaves the old file) and print it."""
     path = Path(path)

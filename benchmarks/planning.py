@@ -19,16 +19,15 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds, write_result  # noqa: E402
+from _timing import configured, median_seconds, parse_args, write_result  # noqa: E402
 
-from qantara.config import preset  # noqa: E402
 from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 
 
 def random_model(name: str) -> WorldModel:
     torch.manual_seed(0)
-    model = WorldModel(preset(name).with_action_dim(2)).eval()
+    model = WorldModel(configured(name).with_action_dim(2)).eval()
     with torch.no_grad():  # zero-initialised layers would make the predictor trivial
         for p in model.parameters():
             if p.abs().sum() == 0:
@@ -106,7 +105,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--episodes", type=int, nargs="+", default=[1])
     ap.add_argument("--out", default="results/planning.json")
-    args = ap.parse_args()
+    args = parse_args(ap)
     doc = {
         "command": "python benchmarks/planning.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),

@@ -18,16 +18,16 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds, write_result  # noqa: E402
+from _timing import configured, median_seconds, parse_args, write_result  # noqa: E402
 
-from qantara.config import preset  # noqa: E402
 from qantara.model.encoder import Encoder, EncoderConfig  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
-from qantara.train.loop import compute_losses, step_generator  # noqa: E402
+from qantara.train.loop import step_generator  # noqa: E402
+from qantara.train.objective import compute_losses  # noqa: E402
 
 
 def step_time(name: str, device: str, repeats: int) -> dict:
-    cfg = preset(name).with_action_dim(2)
+    cfg = configured(name).with_action_dim(2)
     B, S = cfg.train.batch_size, cfg.encoder.image_size
     model = WorldModel(cfg).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
@@ -129,7 +129,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default="results/train-throughput.json")
-    args = ap.parse_args()
+    args = parse_args(ap)
     doc = {
         "command": "python benchmarks/train_throughput.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),

@@ -174,6 +174,26 @@ def test_training_and_inference_attention_paths_agree():
         v_inf, z_inf = pred(*args, z_prev=zp)
     torch.testing.assert_close(v_train.detach(), v_inf, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(z_train.detach(), z_inf, atol=1e-5, rtol=1e-5)
+    # the same two paths by name, kernel explicit whatever the grad mode
+    with torch.no_grad():
+        v_f, z_f = pred.full(*args, z_prev=zp, kernel="fused")
+        v_e, z_e = pred.full(*args, z_prev=zp, kernel="explicit")
+    torch.testing.assert_close(v_f, v_e, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(z_f, z_e, atol=1e-5, rtol=1e-5)
+    # extend: the last block after a cache of the first n - 1 equals the full pass
+    ones = torch.ones(1, n - 1)
+    with torch.no_grad():
+        cache = pred.context_cache(args[0][:, : n - 1], args[1][:, : n - 1], ones)
+        ta, tz = args[2][:, -1:], args[3][:, -1:]
+        v_x, z_x = pred.extend(
+            args[0][:, -1:], args[1][:, -1:], ta, tz, cache, n - 1, z_prev=zp[:, -1:]
+        )
+        clean = (args[0], args[1], torch.cat([ones.expand(B, -1), ta], 1))
+        v_c, z_c = pred.full(*clean, torch.cat([ones.expand(B, -1), tz], 1), zp, "explicit")
+    torch.testing.assert_close(v_x[:, 0], v_c[:, -1], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(z_x[:, 0], z_c[:, -1], atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="fused attention kernel takes no cached prefix"):
+        pred(args[0][:, -1:], args[1][:, -1:], ta, tz, zp[:, -1:], n - 1, cache, kernel="fused")
 
 
 def test_sigreg_is_the_trapezoid_over_the_symmetric_range_by_hand():

@@ -60,6 +60,9 @@ def test_bridge_endpoints():
 class Oracle(torch.nn.Module):
     """A predictor that is exact where the loss must look and wrong where it must not."""
 
+    def full(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, kernel=None):
+        return self(a_slots, z_slots, tau_a, tau_z, z_prev)  # the uncached path
+
     def forward(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, **kw):
         self.tau_a, self.tau_z = tau_a, tau_z
         z_hat = self.z_true.clone()

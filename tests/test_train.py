@@ -8,7 +8,8 @@ import torch
 from qantara import checkpoint
 from qantara.data.clips import ClipDataset
 from qantara.train import loop
-from qantara.train.loop import TrainingDiverged, compute_losses, lr_at, step_generator, train
+from qantara.train.loop import TrainingDiverged, lr_at, step_generator, train
+from qantara.train.objective import compute_losses
 
 from .conftest import tiny_config
 

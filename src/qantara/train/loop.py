@@ -22,11 +22,11 @@ from tqdm import tqdm
 from .. import atomic, checkpoint
 from ..config import Config, config_differences
 from ..data.clips import ClipDataset
-from ..distributed import all_gather_with_grad, all_ranks_agree, rank_and_world
+from ..distributed import all_ranks_agree, rank_and_world
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.world_model import WorldModel
 from ..provenance import provenance
-from .objective import decoder_loss, predictor_loss, sigreg_loss
+from .objective import compute_losses
 
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
@@ -78,51 +78,6 @@ def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray
 
 def step_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed * 1_000_003 + step)
-
-
-def compute_losses(
-    model,
-    batch: dict,
-    cfg: Config,
-    g: torch.Generator,
-    global_batch: int,
-    row_offset: int,
-    world: int,
-) -> dict[str, torch.Tensor]:
-    """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
-
-    Under data parallelism the terms are scaled so that the mean of the ranks' gradients
-    equals the gradient of the global-batch loss.
-    """
-    module = model
-    while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
-        module = module.module
-    ocfg = cfg.objective
-    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
-    out = predictor_loss(
-        module.predictor,
-        z,
-        batch["action"],
-        ocfg,
-        g,
-        global_batch=global_batch,
-        row_offset=row_offset,
-        world=world,
-    )
-    z_all = z
-    if world > 1:
-        z_all = torch.cat(all_gather_with_grad(z.contiguous()), 0)
-    sig = sigreg_loss(z_all, ocfg, g)
-    loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
-    terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
-    if module.decoder is not None:
-        fwd = out["forward_z_hat"]
-        if fwd is not None:
-            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
-            loss = loss + ocfg.w_decoder * dec
-            terms["decoder"] = dec
-    terms["loss"] = loss
-    return terms
 
 
 class _EncodeWrapper(torch.nn.Module):
