@@ -20,11 +20,12 @@ PY
        --train.ckpt_every 10 \
   && "$V/bin/qantara" eval --checkpoint run --data d.h5 --paradigm bc --episodes 3 \
        --latency-episodes 0 --out eval.json)
-mkdir -p results
+R=${RESULTS:-results}
+mkdir -p "$R"
 "$V/bin/python" -c "
 import json, sys
 d = json.load(open('$W/eval.json'))
 d['what'] = 'pip install . (no extras) in a fresh venv: collect, train 20 steps, eval BC'
-json.dump(d, open('results/core-install.json', 'w'), indent=1)
+json.dump(d, open('$R/core-install.json', 'w'), indent=1)
 "
-echo "core install: OK (results/core-install.json)"
+echo "core install: OK ($R/core-install.json)"

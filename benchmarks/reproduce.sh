@@ -1,60 +1,90 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 1.5 hours in all; each step can be run on its own.
+# About 1.5 hours in all; each step can be run on its own. Safe to run again: every
+# step overwrites its own outputs (atomically) and nothing depends on a previous run.
+#
+#   bash benchmarks/reproduce.sh                      # the recorded results
+#   QUICK=1 RESULTS=/tmp/r DATA=/tmp/d RUNS=/tmp/runs CHECKPOINTS=/tmp/c \
+#     bash benchmarks/reproduce.sh                    # every step at toy size (~12 min):
+#                                                     # checks the script, not the numbers
 set -euo pipefail
 cd "$(dirname "$0")/.."
 Q=.venv/bin/qantara
 P=.venv/bin/python
-mkdir -p data results
+R=${RESULTS:-results}
+D=${DATA:-data}
+RUNS=${RUNS:-runs}
+C=${CHECKPOINTS:-checkpoints}
+if [ "${QUICK:-0}" = 1 ]; then
+  TRAIN_EPISODES=60 EVAL_EPISODES=40 STEPS=10 EPISODES=2 SEEDS=1 LATENCY=1
+  REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
+  CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
+  DEMO="--episodes 40 --steps 10 --eval-episodes 2"
+else
+  TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=3000 EPISODES=50 SEEDS=3 LATENCY=5
+  REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
+  KILLS="--kills 10 --steps 150 --ckpt-every 10"
+  CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO=""
+fi
+REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
+RUN=$RUNS/tworoom-cpu-s11
+CKPT=$C/tworoom-cpu-s11
+mkdir -p "$D" "$R" "$RUNS" "$CKPT"
 
 # datasets (Two-Room: the training set, a held-out set for evaluation starts)
-$Q collect tworoom --episodes 1000 --out data/tworoom-cpu.h5 --seed 1
-$Q collect tworoom --episodes 300 --out data/tworoom-eval.h5 --seed 777
+$Q collect tworoom --episodes $TRAIN_EPISODES --out "$D/tworoom-cpu.h5" --seed 1
+$Q collect tworoom --episodes $EVAL_EPISODES --out "$D/tworoom-eval.h5" --seed 777
 
 # the cpu-preset TwoRoom-v1 run (3000 steps of batch 64, about 25 minutes), its curves and
 # the shipped weights (checkpoints/tworoom-cpu-s11: model.safetensors + config.json)
-$Q train --data data/tworoom-cpu.h5 --preset cpu --steps 3000 --out runs/tworoom-cpu-s11 --seed 11
-$P -c "from qantara.eval.plots import plot_losses; plot_losses('runs/tworoom-cpu-s11/metrics.csv', 'results/tworoom-cpu-losses.png', 'Qantara cpu preset, TwoRoom-v1, seed 11')"
-cp runs/tworoom-cpu-s11/metrics.csv results/tworoom-cpu-metrics.csv
-mkdir -p checkpoints/tworoom-cpu-s11
-cp runs/tworoom-cpu-s11/step_0003000/{model.safetensors,config.json} checkpoints/tworoom-cpu-s11/
+$Q train --data "$D/tworoom-cpu.h5" --preset cpu --steps $STEPS --out "$RUN" --seed 11
+$P -c "from qantara.eval.plots import plot_losses; plot_losses('$RUN/metrics.csv', '$R/tworoom-cpu-losses.png', 'Qantara cpu preset, TwoRoom-v1, seed 11')"
+cp "$RUN/metrics.csv" "$R/tworoom-cpu-metrics.csv"
+cp "$RUN/$(printf 'step_%07d' $STEPS)"/{model.safetensors,config.json} "$CKPT/"
 
 # evaluation: 50 episodes x 3 eval seeds, starts and goals from the held-out set
-$Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --paradigm all \
-  --episodes 50 --seed 0 --eval-seeds 3 --out results/tworoom-cpu.json --gif results/tworoom-cpu.gif
+$Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
+  --episodes $EPISODES --seed 0 --eval-seeds $SEEDS --latency-episodes $LATENCY \
+  --out "$R/tworoom-cpu.json" --gif "$R/tworoom-cpu.gif"
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
-$Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --paradigm all \
-  --episodes 50 --seed 0 --full-recompute --plan.precision fp32 --out results/tworoom-cpu-eval-before.json
-$Q eval --checkpoint checkpoints/tworoom-cpu-s11 --data data/tworoom-eval.h5 --paradigm all \
-  --episodes 50 --seed 0 --out results/tworoom-cpu-eval-after.json
+$Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
+  --episodes $EPISODES --seed 0 --latency-episodes $LATENCY --full-recompute \
+  --plan.precision fp32 --out "$R/tworoom-cpu-eval-before.json"
+$Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
+  --episodes $EPISODES --seed 0 --latency-episodes $LATENCY --out "$R/tworoom-cpu-eval-after.json"
 
 # benchmarks
-$P benchmarks/planning.py --presets cpu paper --episodes 1 --repeats 5 --out results/planning.json
-$P benchmarks/planning.py --presets cpu --episodes 10 --repeats 3 --out results/planning-lockstep.json
-$P benchmarks/rows_per_call.py --rows 3000 15000 --repeats 2
-$P benchmarks/compile_cpu.py --preset cpu --repeats 3
-$P benchmarks/train_throughput.py --repeats 3
+$P benchmarks/planning.py --presets cpu paper --episodes 1 --repeats $REPEATS \
+  --out "$R/planning.json"
+$P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_SHORT \
+  --out "$R/planning-lockstep.json"
+$P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
+  --out "$R/rows-per-call.json"
+$P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
+$P benchmarks/train_throughput.py --repeats $REPEATS_SHORT --out "$R/train-throughput.json"
 
 # the core install (no simulators): Two-Room end to end in a fresh venv
-bash benchmarks/core_install.sh
+RESULTS="$R" bash benchmarks/core_install.sh
 
 # reliability: 10 SIGKILLs and resumes against an uninterrupted run; fuzzed inputs
-$P benchmarks/kill_resume.py --kills 10 --steps 150 --ckpt-every 10
-$P benchmarks/fuzz.py --cases 800
+$P benchmarks/kill_resume.py $KILLS --out "$R/kill-resume.json"
+$P benchmarks/fuzz.py --cases $CASES --out "$R/fuzz.json"
 
 # collection rates and data statistics of the four environments
-$P benchmarks/collect.py tworoom --episodes 200
-$P benchmarks/collect.py pusht --episodes 50
-$P benchmarks/collect.py pusht --episodes 100 --policy mixed
-$P benchmarks/collect.py reacher --episodes 40
-$P benchmarks/collect.py reacher --episodes 40 --policy random
-$P benchmarks/collect.py cube --episodes 4 --render-every 5
-$P benchmarks/cube_render.py --episodes 2
+$P benchmarks/collect.py tworoom --episodes ${COLLECT[0]} --out "$R/collect-tworoom.json"
+$P benchmarks/collect.py pusht --episodes ${COLLECT[1]} --out "$R/collect-pusht.json"
+$P benchmarks/collect.py pusht --episodes ${COLLECT[2]} --policy mixed \
+  --out "$R/collect-pusht-mixed.json"
+$P benchmarks/collect.py reacher --episodes ${COLLECT[3]} --out "$R/collect-reacher.json"
+$P benchmarks/collect.py reacher --episodes ${COLLECT[4]} --policy random \
+  --out "$R/collect-reacher-random.json"
+$P benchmarks/collect.py cube --episodes ${COLLECT[5]} --render-every 5 --out "$R/collect-cube.json"
+$P benchmarks/cube_render.py $CUBE_RENDER --out "$R/cube-render.json"
 
 # make demo, timed end to end (copied into results/)
-$Q demo --out runs/demo
-cp runs/demo/eval.json results/demo-eval.json; cp runs/demo/eval.md results/demo-eval.md
-cp runs/demo/success.png results/demo-success.png
+$Q demo --out "$RUNS/demo" $DEMO
+cp "$RUNS/demo/eval.json" "$R/demo-eval.json"; cp "$RUNS/demo/eval.md" "$R/demo-eval.md"
+cp "$RUNS/demo/success.png" "$R/demo-success.png"
 
 # the test suite's time
-$P benchmarks/test_suite.py
+$P benchmarks/test_suite.py --out "$R/test-suite.json"
