@@ -7,11 +7,13 @@
 Submodules import torch; `import qantara` alone does not.
 """
 
+import os
+
 __version__ = "0.1.0"
 __all__ = ["Policy", "load_checkpoint"]
 
 
-def load_checkpoint(path, device: str = "cpu"):
+def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple:
     """-> (WorldModel in eval mode, Config, Normaliser, the checkpoint's JSON doc)."""
     from .checkpoint import load
 

@@ -165,7 +165,9 @@ def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
 _DTYPES = {torch.float32: "F32", torch.bfloat16: "BF16", torch.float16: "F16", torch.int64: "I64"}
 
 
-def load_weights(path: str | os.PathLike, model: torch.nn.Module, map_location="cpu") -> None:
+def load_weights(
+    path: str | os.PathLike, model: torch.nn.Module, map_location: str = "cpu"
+) -> None:
     """Load model.safetensors into `model`; every tensor must match by name, shape and dtype,
     and be finite."""
     file = resolve(path) / "model.safetensors"
@@ -177,7 +179,7 @@ def load_weights(path: str | os.PathLike, model: torch.nn.Module, map_location="
     model.load_state_dict({k: v.to(map_location) for k, v in state.items()})
 
 
-def load(path: str | os.PathLike, map_location: str = "cpu"):
+def load(path: str | os.PathLike, map_location: str = "cpu") -> tuple:
     """-> (WorldModel in eval mode, Config, Normaliser, doc dict).
 
     Plan values left unset (None) take the defaults of the env the model was trained on.

@@ -36,10 +36,10 @@ class Normaliser:
             mean[name], std[name] = m.astype(np.float32), s.astype(np.float32)
         return cls(mean, std)
 
-    def normalise(self, name: str, x):
+    def normalise(self, name: str, x: np.ndarray) -> np.ndarray:
         return (x - self.mean[name]) / self.std[name]
 
-    def denormalise(self, name: str, x):
+    def denormalise(self, name: str, x: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
         if isinstance(x, torch.Tensor):
             m = torch.as_tensor(self.mean[name], device=x.device, dtype=x.dtype)
             s = torch.as_tensor(self.std[name], device=x.device, dtype=x.dtype)
@@ -55,7 +55,7 @@ class Normaliser:
     @classmethod
     def from_json(
         cls,
-        d,
+        d: object,
         source: str = "normaliser",
         widths: dict[str, int] | None = None,
         error: type[QantaraError] = DatasetError,

@@ -11,6 +11,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
+import gymnasium as gym
+
 from ..errors import ConfigError
 
 
@@ -26,7 +28,7 @@ class EnvSpec:
     policies: tuple[str, ...] = ()  # the collector's `policy` choices (first = default)
     gym_id: str = ""  # its gymnasium id (`gym.make(gym_id)` once qantara.envs is imported)
 
-    def make(self, **kwargs):
+    def make(self, **kwargs) -> gym.Env:
         cls = getattr(importlib.import_module(self.module), self.env_class)
         return cls(**{**self.env_kwargs, **kwargs})
 
@@ -74,7 +76,7 @@ def spec(name: str) -> EnvSpec:
     return _REGISTRY[name]
 
 
-def make(name: str, **kwargs):
+def make(name: str, **kwargs) -> gym.Env:
     """Build the environment registered under `name`."""
     return spec(name).make(**kwargs)
 

@@ -8,6 +8,7 @@ are already solved are counted and reported (they inflate SR).
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -54,7 +55,7 @@ def sample_starts(
     return EpisodeStarts(rows, rows + goal_offset, ep, rows - ep_offset[ep], skipped)
 
 
-def load_eval_data(path, starts_seed: int, episodes: int):
+def load_eval_data(path: str | os.PathLike, starts_seed: int, episodes: int) -> dict:
     """Starts, goal states and goal frames of `episodes` evaluation episodes."""
     with open_dataset(path) as f:
         cols = validate(path, f, min_len=1, state_columns=("state",))

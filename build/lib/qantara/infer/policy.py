@@ -12,6 +12,7 @@ the caller gives. The model never sees an environment; this is where the two mee
 from __future__ import annotations
 
 import copy
+import os
 
 import numpy as np
 import torch
@@ -257,11 +258,11 @@ class Policy:
     @classmethod
     def from_checkpoint(
         cls,
-        path,
+        path: str | os.PathLike,
         paradigm: str = "cem",
         device: str = "cpu",
-        action_low=None,
-        action_high=None,
+        action_low: np.ndarray | None = None,
+        action_high: np.ndarray | None = None,
         cached: bool = True,
         **plan,
     ) -> Policy:
@@ -308,7 +309,12 @@ class Policy:
         self.a_hist = torch.cat([self.a_hist, self.executed[:, -1:]], 1)[:, -(keep - 1) :]
 
     @torch.inference_mode()
-    def act(self, obs, goal=None, active=None) -> np.ndarray:
+    def act(
+        self,
+        obs: np.ndarray | dict,
+        goal: np.ndarray | dict | None = None,
+        active: np.ndarray | None = None,
+    ) -> np.ndarray:
         """obs: pixels (E, H, W, 3) uint8 -> raw actions (E, raw_A) float32.
 
         One observation (H, W, 3), or an env's observation dict with "pixels", gives one

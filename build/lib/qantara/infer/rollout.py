@@ -39,8 +39,7 @@ def build_cache(predictor: Predictor, z: torch.Tensor, a: torch.Tensor) -> KVCac
     R, h, _ = z.shape
     a_slots = torch.cat([torch.zeros_like(z[:, :1, :1]).expand(R, 1, a.shape[-1]), a], 1)
     ones = torch.ones(1, h, device=z.device, dtype=z.dtype)  # one tau row for all R rows
-    _, _, cache = predictor(a_slots, z, ones, ones, first_block=0, return_cache=True, heads=False)
-    return cache
+    return predictor.context_cache(a_slots, z, ones)
 
 
 def query_target(
@@ -62,14 +61,14 @@ def query_target(
     if ctx.cache is not None:
         ta = torch.full((1, 1), tau_a, device=dev, dtype=dt)  # broadcast over the R rows
         tz = torch.full((1, 1), tau_z, device=dev, dtype=dt)
-        v, zh = predictor(
+        v, zh = predictor.extend(
             a_in[:, None],
             z_in[:, None],
             ta,
             tz,
-            z_prev=z_t[:, None],
-            first_block=ctx.length,
             cache=ctx.cache,
+            first_block=ctx.length,
+            z_prev=z_t[:, None],
         )
         return v[:, 0], zh[:, 0]
     h = ctx.length
@@ -79,7 +78,7 @@ def query_target(
     tz = torch.ones(1, h + 1, device=dev, dtype=dt)
     ta[:, -1], tz[:, -1] = tau_a, tau_z
     z_prev = torch.cat([ctx.z[:, :1], ctx.z], 1)
-    v, zh = predictor(a_slots, z_slots, ta, tz, z_prev=z_prev)
+    v, zh = predictor.full(a_slots, z_slots, ta, tz, z_prev=z_prev, kernel="explicit")
     return v[:, -1], zh[:, -1]
 
 
@@ -113,7 +112,7 @@ def bc_actions(
     noise: torch.Tensor,
     bridge: bool = True,
     source: torch.Tensor | None = None,
-):
+) -> torch.Tensor:
     """Behaviour cloning along the policy edge: the state slot held at its source
     (z_t with the bridge; Gaussian noise `source` (R, D) without)."""
     z_in = _source(ctx, bridge, source)
@@ -128,7 +127,7 @@ def video_inverse_actions(
     video_noise: torch.Tensor,
     bridge: bool = True,
     source: torch.Tensor | None = None,
-):
+) -> torch.Tensor:
     """Video edge (action slot = noise, tau_a = 0; state slot at its tau_z = 0 source)
     predicts z_hat; the inverse edge (state slot = z_hat at tau_z = 1) then recovers the
     action. Returns (actions, z_hat)."""
@@ -167,7 +166,9 @@ def forward_step(
     return x_hat
 
 
-def slide(z: torch.Tensor, a: torch.Tensor, history: int):
+def slide(
+    z: torch.Tensor, a: torch.Tensor, history: int
+) -> tuple[torch.Tensor, torch.Tensor, bool]:
     """Keep the last `history` latents; block 0 is then re-anchored on the start token."""
     if z.shape[1] <= history:
         return z, a, False
@@ -226,13 +227,13 @@ def rollout(
                 cache = build_cache(predictor, z, a)  # positions and block 0 changed
             else:
                 ones = torch.ones(1, 1, device=z.device, dtype=z.dtype)
-                _, _, cache = predictor(
+                _, _, cache = predictor.extend(
                     actions[:, i : i + 1],
                     z_next[:, None],
                     ones,
                     ones,
-                    first_block=z.shape[1] - 1,
                     cache=cache,
+                    first_block=z.shape[1] - 1,
                     return_cache=True,
                     heads=False,
                 )

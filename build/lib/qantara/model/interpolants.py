@@ -12,28 +12,38 @@ from __future__ import annotations
 import math
 
 import torch
+from torch import Tensor
 
 
 def _sqrt(x):
     return torch.sqrt(x.clamp_min(0)) if torch.is_tensor(x) else math.sqrt(max(x, 0.0))
 
 
-def bridge_interpolate(z_prev, z_next, tau, gamma: float, eps):
+def bridge_interpolate(
+    z_prev: Tensor, z_next: Tensor, tau: Tensor | float, gamma: float, eps: Tensor
+) -> Tensor:
     """z~ = (1 - tau) z_t + tau z_{t+1} + gamma sqrt(tau (1 - tau)) eps; tau a float or (..., 1)."""
     return (1 - tau) * z_prev + tau * z_next + gamma * _sqrt(tau * (1 - tau)) * eps
 
 
-def flow_interpolate(x, tau, eps):
+def flow_interpolate(x: Tensor, tau: Tensor | float, eps: Tensor) -> Tensor:
     """x~ = tau x + (1 - tau) eps: the straight chord from Gaussian noise to the data."""
     return tau * x + (1 - tau) * eps
 
 
-def flow_velocity_target(a, eps):
+def flow_velocity_target(a: Tensor, eps: Tensor) -> Tensor:
     """d x~ / d tau along the chord: the action head's regression target a - eps."""
     return a - eps
 
 
-def state_interpolate(z_prev, z_next, tau, gamma: float, eps, bridge: bool = True):
+def state_interpolate(
+    z_prev: Tensor,
+    z_next: Tensor,
+    tau: Tensor | float,
+    gamma: float,
+    eps: Tensor,
+    bridge: bool = True,
+) -> Tensor:
     """The state axis at time tau: the bridge from z_t, or (bridge off) the chord from eps.
 
     At inference z_next is the current estimate x_hat. With the bridge, eps is fresh
@@ -45,6 +55,6 @@ def state_interpolate(z_prev, z_next, tau, gamma: float, eps, bridge: bool = Tru
     return flow_interpolate(z_next, tau, eps)
 
 
-def state_source(z_t, eps, bridge: bool = True):
+def state_source(z_t: Tensor, eps: Tensor | None, bridge: bool = True) -> Tensor:
     """The tau_z = 0 state slot: z_t itself (bridge) or the Gaussian source eps (bridge off)."""
     return z_t if bridge else eps

@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..distributed import SumWithGrad, world_size
+
 
 def rms_norm(x: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
     """RMSNorm without affine parameters (the AdaLN modulation supplies scale/shift)."""
@@ -96,11 +98,11 @@ class TokenBatchNorm(nn.BatchNorm1d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         shape = x.shape
         x2 = x.reshape(-1, shape[-1])
-        if not (self.training and _world_size() > 1):
+        if not (self.training and world_size() > 1):
             return super().forward(x2).reshape(shape)
         xf = x2.float()
         n = torch.tensor([float(len(xf))], device=x.device)
-        stats = _SumWithGrad.apply(torch.cat([xf.sum(0), (xf * xf).sum(0), n]))
+        stats = SumWithGrad.apply(torch.cat([xf.sum(0), (xf * xf).sum(0), n]))
         C = shape[-1]
         N = stats[-1]
         mean = stats[:C] / N
@@ -112,47 +114,3 @@ class TokenBatchNorm(nn.BatchNorm1d):
             self.num_batches_tracked += 1
         y = (xf - mean) / torch.sqrt(var + self.eps) * self.weight + self.bias
         return y.to(x.dtype).reshape(shape)
-
-
-def _world_size() -> int:
-    import torch.distributed as dist
-
-    return dist.get_world_size() if dist.is_available() and dist.is_initialized() else 1
-
-
-_AUX_GROUP = None
-
-
-def aux_group():
-    """A process group of our own for collectives inside forward/backward.
-
-    DDP all-reduces gradient buckets asynchronously on the default group while
-    backward still runs; collectives of ours on that same group could interleave
-    with them in a different order on each rank. A separate group keeps them apart.
-    """
-    global _AUX_GROUP
-    import torch.distributed as dist
-
-    if _AUX_GROUP is None:
-        _AUX_GROUP = dist.new_group()
-    return _AUX_GROUP
-
-
-class _SumWithGrad(torch.autograd.Function):
-    """all_reduce(SUM) with the matching backward (the gradient is summed too)."""
-
-    @staticmethod
-    def forward(ctx, x):
-        import torch.distributed as dist
-
-        x = x.contiguous().clone()
-        dist.all_reduce(x, group=aux_group())
-        return x
-
-    @staticmethod
-    def backward(ctx, grad):
-        import torch.distributed as dist
-
-        grad = grad.contiguous().clone()
-        dist.all_reduce(grad, group=aux_group())
-        return grad

@@ -80,15 +80,25 @@ class Attention(nn.Module):
         qk = apply_rope(qk, rope[:, None, None]).permute(2, 0, 3, 1, 4).contiguous()
         return qk[0], qk[1], qkv[:, :, 2].transpose(1, 2).contiguous()
 
-    def forward(self, x, rope, prefix: tuple | None, masks: dict):
-        """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`."""
+    def forward(self, x, rope, prefix: tuple | None, masks: dict, kernel: str | None = None):
+        """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`.
+
+        kernel: "fused" (the library's kernel and its backward: training) or "explicit"
+        (scores by hand: inference, and the only one that takes a cached `prefix`);
+        None picks "fused" when gradients are on and there is no prefix.
+        """
         B, N, _ = x.shape
         q, k, v = self.keys_values(x, rope)
         bias = masks["split"] if self.split else masks["causal"]  # (S, N, Nk): 0 or -inf
-        if torch.is_grad_enabled() and prefix is None:
+        kernel = kernel or ("fused" if torch.is_grad_enabled() and prefix is None else "explicit")
+        if kernel == "fused":
+            if prefix is not None:
+                raise ValueError("the fused attention kernel takes no cached prefix")
             o = self._fused_attention(q, k, v, bias)
-        else:
+        elif kernel == "explicit":
             o = self._small_attention(q, k, v, prefix, bias)
+        else:
+            raise ValueError(f"attention kernel must be 'fused' or 'explicit', got {kernel!r}")
         S = bias.shape[0]
         if not self.split:
             o = o.transpose(1, 2).reshape(B, N, -1).to(x.dtype)
@@ -192,9 +202,9 @@ class Block(nn.Module):
         one[4 * W : 5 * W] = 1
         return (mod + one).chunk(6, dim=-1)
 
-    def forward(self, x, temb, rope, prefix, masks):
+    def forward(self, x, temb, rope, prefix, masks, kernel: str | None = None):
         sh1, sc1, g1, sh2, sc2, g2 = self.modulation(temb)
-        a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks)
+        a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks, kernel)
         x = torch.addcmul(x, g1, a)
         x = torch.addcmul(x, g2, self.mlp(torch.addcmul(sh2, rms_norm(x), sc2)))
         return x, kv
@@ -238,8 +248,12 @@ class Predictor(nn.Module):
         cache: KVCache | None = None,
         return_cache: bool = False,
         heads: bool = True,
+        kernel: str | None = None,
     ):
         """Run blocks first_block .. first_block+n-1 (earlier ones may come from `cache`).
+
+        The two paths have names: `full` (every block from the start token, no cache) and
+        `extend` (blocks after a cached context); `kernel` as in `Attention.forward`.
 
         a_slots (B, n, A): action-slot inputs (ignored on block 0: the start token);
         z_slots (B, n, D): state-slot inputs; tau_a, tau_z (B, n), or (1, n) when every
@@ -274,7 +288,7 @@ class Predictor(nn.Module):
                 new.append(blk.keys_values(x, temb, rope))  # its outputs would go unused
                 break
             prefix = cache.kv[i] if cache is not None else None
-            x, kv = blk(x, temb, rope, prefix, masks)
+            x, kv = blk(x, temb, rope, prefix, masks, kernel)
             new.append(kv)
         if not heads:
             v_a = z_hat = None
@@ -293,6 +307,55 @@ class Predictor(nn.Module):
         else:
             kv = new
         return v_a, z_hat, KVCache(kv, k_blocks, k_mods)
+
+    def full(
+        self,
+        a_slots: torch.Tensor,
+        z_slots: torch.Tensor,
+        tau_a: torch.Tensor,
+        tau_z: torch.Tensor,
+        z_prev: torch.Tensor | None = None,
+        kernel: str = "fused",
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every block from the start token, no cache -> (v_a, z_hat).
+
+        Training uses kernel="fused" (with its backward); the reference inference path
+        (no cache) uses "explicit", which is faster on a CPU for short rows.
+        """
+        return self(a_slots, z_slots, tau_a, tau_z, z_prev, kernel=kernel)
+
+    def extend(
+        self,
+        a_slots: torch.Tensor,
+        z_slots: torch.Tensor,
+        tau_a: torch.Tensor,
+        tau_z: torch.Tensor,
+        cache: KVCache,
+        first_block: int,
+        z_prev: torch.Tensor | None = None,
+        return_cache: bool = False,
+        heads: bool = True,
+    ):
+        """Blocks first_block.. after a cached context (inference): the explicit kernel,
+        the only one that attends to a cache. Returns (v_a, z_hat[, cache])."""
+        return self(
+            a_slots,
+            z_slots,
+            tau_a,
+            tau_z,
+            z_prev,
+            first_block=first_block,
+            cache=cache,
+            return_cache=return_cache,
+            heads=heads,
+            kernel="explicit",
+        )
+
+    def context_cache(self, a_slots: torch.Tensor, z: torch.Tensor, taus: torch.Tensor) -> KVCache:
+        """Keys and values of a clean context window from block 0 (no heads are run)."""
+        return self(
+            a_slots, z, taus, taus, first_block=0, return_cache=True, heads=False, kernel="explicit"
+        )[2]
 
     def _heads(self, x, z_prev):
         x = rms_norm(x)

@@ -22,11 +22,11 @@ from tqdm import tqdm
 from .. import atomic, checkpoint
 from ..config import Config, config_differences
 from ..data.clips import ClipDataset
+from ..distributed import all_ranks_agree, rank_and_world
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
-from ..model.layers import aux_group
 from ..model.world_model import WorldModel
 from ..provenance import provenance
-from .objective import decoder_loss, predictor_loss, sigreg_loss
+from .objective import compute_losses
 
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
@@ -56,15 +56,6 @@ def _truncate_metrics(path: Path, step: int) -> None:
     atomic.write_text(path, buf.getvalue())
 
 
-def _all_ranks_agree(ok: bool, world: int) -> bool:
-    """True only if every rank says ok, so that all ranks stop together."""
-    if world == 1:
-        return ok
-    flag = torch.tensor([0.0 if ok else 1.0])
-    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-    return flag.item() == 0.0
-
-
 def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
     """Linear warmup from 0 over warmup_frac of the run, then cosine to 0."""
     warm = max(1, int(round(warmup_frac * total)))
@@ -87,83 +78,6 @@ def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray
 
 def step_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed * 1_000_003 + step)
-
-
-def _dist_info() -> tuple[int, int]:
-    if dist.is_available() and dist.is_initialized():
-        return dist.get_rank(), dist.get_world_size()
-    return 0, 1
-
-
-def compute_losses(
-    model,
-    batch: dict,
-    cfg: Config,
-    g: torch.Generator,
-    global_batch: int,
-    row_offset: int,
-    world: int,
-) -> dict[str, torch.Tensor]:
-    """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
-
-    Under data parallelism the terms are scaled so that the mean of the ranks' gradients
-    equals the gradient of the global-batch loss.
-    """
-    module = model
-    while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
-        module = module.module
-    ocfg = cfg.objective
-    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
-    out = predictor_loss(
-        module.predictor,
-        z,
-        batch["action"],
-        ocfg,
-        g,
-        global_batch=global_batch,
-        row_offset=row_offset,
-        world=world,
-    )
-    z_all = z
-    if world > 1:
-        z_all = torch.cat(_all_gather_with_grad(z.contiguous()), 0)
-    sig = sigreg_loss(z_all, ocfg, g)
-    loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
-    terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
-    if module.decoder is not None:
-        fwd = out["forward_z_hat"]
-        if fwd is not None:
-            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
-            loss = loss + ocfg.w_decoder * dec
-            terms["decoder"] = dec
-    terms["loss"] = loss
-    return terms
-
-
-class _GatherWithGrad(torch.autograd.Function):
-    """all_gather whose backward sums every rank's gradient for this rank's slice.
-
-    (torch.distributed.nn's all_gather routes its backward through all_to_all,
-    which gave wrong gradients under gloo in our DDP equivalence test.)
-    """
-
-    @staticmethod
-    def forward(ctx, x):
-        world = dist.get_world_size()
-        parts = [torch.empty_like(x) for _ in range(world)]
-        dist.all_gather(parts, x.contiguous(), group=aux_group())
-        ctx.rank, ctx.n = dist.get_rank(), x.shape[0]
-        return torch.cat(parts, 0)
-
-    @staticmethod
-    def backward(ctx, grad):
-        grad = grad.contiguous().clone()
-        dist.all_reduce(grad, group=aux_group())
-        return grad[ctx.rank * ctx.n : (ctx.rank + 1) * ctx.n]
-
-
-def _all_gather_with_grad(x: torch.Tensor) -> list[torch.Tensor]:
-    return [_GatherWithGrad.apply(x)]
 
 
 class _EncodeWrapper(torch.nn.Module):
@@ -197,7 +111,7 @@ def train(
     """
     if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    rank, world = _dist_info()
+    rank, world = rank_and_world()
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     if device == "cuda" and world > 1:
         torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", rank)))
@@ -299,7 +213,7 @@ def train(
         loss = terms["loss"]
         # every rank stops on the same step, before any non-finite update is applied or saved
         finite = bool(torch.isfinite(loss.detach()))
-        if not _all_ranks_agree(finite, world):
+        if not all_ranks_agree(finite, world):
             value = loss.item() if not finite else "non-finite on another rank"
             msg = (
                 f"loss became {value} at step {step} (terms on rank {rank}: "

@@ -1,6 +1,7 @@
 """The joint bridge-flow loss: L = w_z L_bridge + w_a L_flow + w_sig SIGReg.
 
-The interpolants live in model/interpolants.py, shared with inference.
+`compute_losses` assembles the terms for one batch (training calls only it); the
+interpolants live in model/interpolants.py, shared with inference.
 State axis (Brownian bridge between consecutive clean latents):
   z~_{t+1} = (1 - tau) z_t + tau z_{t+1} + gamma sqrt(tau (1 - tau)) eps_z,
   loss || z_hat_{t+1} - z_{t+1} ||^2 on blocks with tau_z < 1.
@@ -13,7 +14,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from ..config import ObjectiveConfig
+from ..config import Config, ObjectiveConfig
+from ..distributed import all_gather_with_grad
 from ..model.interpolants import flow_interpolate, flow_velocity_target, state_interpolate
 from ..model.predictor import Predictor
 from ..model.sigreg import random_projections, sigreg
@@ -61,9 +63,8 @@ def predictor_loss(
     a_slots = torch.cat([torch.zeros_like(ar[:, :1]), a_noisy], 1)
     z_slots = torch.cat([zr[:, :1], z_noisy], 1)
     z_anchor = torch.cat([zr[:, :1], z_prev], 1)
-    v_a, z_hat = predictor(
-        a_slots, z_slots, torch.cat([ones, tau_a], 1), torch.cat([ones, tau_z], 1), z_prev=z_anchor
-    )
+    ta_all, tz_all = torch.cat([ones, tau_a], 1), torch.cat([ones, tau_z], 1)
+    v_a, z_hat = predictor.full(a_slots, z_slots, ta_all, tz_all, z_prev=z_anchor, kernel="fused")
     v_a, z_hat = v_a[:, 1:], z_hat[:, 1:]
     err_z = (z_hat.float() - z_next.float()).pow(2).mean(-1)
     err_a = (v_a.float() - flow_velocity_target(ar, eps_a).float()).pow(2).mean(-1)
@@ -89,3 +90,48 @@ def decoder_loss(decoder, z_hat_forward: torch.Tensor, target_pixels: torch.Tens
     img = decoder(z_hat_forward.detach())
     tgt = preprocess(target_pixels.reshape(-1, *target_pixels.shape[-3:]), img.shape[-1])
     return F.mse_loss(img.reshape(tgt.shape), tgt)
+
+
+def compute_losses(
+    model: torch.nn.Module,
+    batch: dict[str, torch.Tensor],
+    cfg: Config,
+    g: torch.Generator,
+    global_batch: int,
+    row_offset: int,
+    world: int,
+) -> dict[str, torch.Tensor]:
+    """All loss terms for a local slice of the global batch; the sum `loss` is what to minimise.
+
+    Under data parallelism the terms are scaled so that the mean of the ranks' gradients
+    equals the gradient of the global-batch loss.
+    """
+    module = model
+    while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
+        module = module.module
+    ocfg = cfg.objective
+    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
+    out = predictor_loss(
+        module.predictor,
+        z,
+        batch["action"],
+        ocfg,
+        g,
+        global_batch=global_batch,
+        row_offset=row_offset,
+        world=world,
+    )
+    z_all = z
+    if world > 1:
+        z_all = torch.cat(all_gather_with_grad(z.contiguous()), 0)
+    sig = sigreg_loss(z_all, ocfg, g)
+    loss = ocfg.w_state * out["loss_z"] + ocfg.w_action * out["loss_a"] + ocfg.w_sigreg * sig
+    terms = {"loss_z": out["loss_z"], "loss_a": out["loss_a"], "sigreg": sig}
+    if module.decoder is not None:
+        fwd = out["forward_z_hat"]
+        if fwd is not None:
+            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
+            loss = loss + ocfg.w_decoder * dec
+            terms["decoder"] = dec
+    terms["loss"] = loss
+    return terms
