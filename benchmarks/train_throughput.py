@@ -23,7 +23,7 @@ from _timing import configured, median_seconds, parse_args, write_result  # noqa
 from qantara.model.encoder import Encoder, EncoderConfig  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 from qantara.train.loop import step_generator  # noqa: E402
-from qantara.train.objective import compute_losses  # noqa: E402
+from qantara.train.objective import compute_losses, training_autocast  # noqa: E402
 
 
 def step_time(name: str, device: str, repeats: int) -> dict:
@@ -37,11 +37,7 @@ def step_time(name: str, device: str, repeats: int) -> dict:
         ),
         "action": torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim, device=device),
     }
-    autocast = (
-        torch.autocast("cuda", dtype=torch.bfloat16)
-        if device == "cuda"
-        else torch.autocast("cpu", enabled=False)
-    )
+    autocast = training_autocast(cfg.train.precision, device)
     step = [0]
 
     def one():

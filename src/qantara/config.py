@@ -52,6 +52,10 @@ class TrainConfig:
     log_every: int = 10  # steps between rows of metrics.csv
     ckpt_every: int = 500  # steps between checkpoints
     seed: int = 11  # seeds weights, batches and every noise draw
+    # autocast of the forward (weights and optimiser stay fp32): auto = bf16 on CUDA, fp32
+    # on CPUs, where bf16 follows the fp32 curve but was not shown faster
+    # (results/bf16-training.json)
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
 
 
 # Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on

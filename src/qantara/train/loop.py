@@ -14,7 +14,6 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from tqdm import tqdm
@@ -26,12 +25,15 @@ from ..distributed import all_ranks_agree, rank_and_world
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.world_model import WorldModel
 from ..provenance import provenance
-from .objective import compute_losses
+from .batches import BatchPlan, Prefetcher, batch_indices  # noqa: F401  (batch_indices: tests)
+from .objective import compute_losses, training_autocast
 
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
     """The checkpoint's config is the run's config; a differing value is an error naming the key
     (or, with allow_change, the given config wins and is saved from then on)."""
+    # the saved config as read today (keys added since it was written take their defaults)
+    saved = Config.from_json(saved).to_json()
     diff = config_differences(saved, cfg.to_json())
     if not diff:
         return Config.from_json(saved)
@@ -63,17 +65,6 @@ def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
         return peak * step / warm
     p = (step - warm) / max(1, total - warm)
     return peak * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
-
-
-def batch_indices(step: int, global_batch: int, n: int, seed: int) -> np.ndarray:
-    """Global batch of step `step`: consecutive slices of per-epoch permutations."""
-    start = step * global_batch
-    out = []
-    while len(out) < global_batch:
-        epoch, pos = divmod(start + len(out), n)
-        perm = np.random.default_rng([seed, epoch]).permutation(n)
-        out.extend(perm[pos : pos + global_batch - len(out)].tolist())
-    return np.asarray(out)
 
 
 def step_generator(seed: int, step: int) -> torch.Generator:
@@ -182,11 +173,7 @@ def train(
             tb = SummaryWriter(str(out_dir / "tb"))
         except ImportError:  # tensorboard is optional at run time
             tb = None
-    autocast = (
-        torch.autocast("cuda", dtype=torch.bfloat16)
-        if device == "cuda"
-        else torch.autocast("cpu", enabled=False)
-    )
+    autocast = training_autocast(tc.precision, device)
     end = total if stop_after is None else min(total, start + stop_after)
     bar = tqdm(
         range(start, end),
@@ -199,80 +186,88 @@ def train(
     t0 = time.perf_counter()
     last = {}
     model.train()
-    for step in bar:
-        lr = lr_at(step, total, tc.lr, tc.warmup_frac)
-        for group in opt.param_groups:
-            group["lr"] = lr
-        idx = batch_indices(step, tc.batch_size, len(ds), tc.seed)
-        idx = idx[rank * local_b : (rank + 1) * local_b]
-        batch = {k: v.to(device, non_blocking=True) for k, v in ds.batch(idx).items()}
-        g = step_generator(tc.seed, step)
-        torch.manual_seed(tc.seed * 7919 + step * 31 + rank)  # dropout
-        with autocast:
-            terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
-        loss = terms["loss"]
-        # every rank stops on the same step, before any non-finite update is applied or saved
-        finite = bool(torch.isfinite(loss.detach()))
-        if not all_ranks_agree(finite, world):
-            value = loss.item() if not finite else "non-finite on another rank"
-            msg = (
-                f"loss became {value} at step {step} (terms on rank {rank}: "
-                f"{ {k: float(v.detach()) for k, v in terms.items()} }); the last good checkpoint "
-                f"is kept in {out_dir}"
-            )
-            raise TrainingDiverged(msg)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        # after DDP's all-reduce the gradients, hence their norm, are the same on every rank
-        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
-        if not torch.isfinite(grad_norm):
-            raise TrainingDiverged(
-                f"gradient norm became {grad_norm.item()} at step {step} with a finite loss "
-                f"({loss.item():.4g}); no update was applied, the last good checkpoint is kept "
-                f"in {out_dir}"
-            )
-        opt.step()
-        done = step + 1
-        last = {k: float(v.detach()) for k, v in terms.items()}
-        if rank == 0 and (done % tc.log_every == 0 or done == end):
-            el = time.perf_counter() - t0
-            writer.writerow(
-                [
+    plan = BatchPlan(len(ds), tc.batch_size, tc.seed)
+
+    def read(step: int) -> dict[str, torch.Tensor]:
+        return ds.batch(plan.indices(step)[rank * local_b : (rank + 1) * local_b])
+
+    # the next batches are read in a background thread while this step computes
+    loader = Prefetcher(read, start, end, pin=str(device).startswith("cuda"))
+    try:
+        for step in bar:
+            lr = lr_at(step, total, tc.lr, tc.warmup_frac)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            batch = {k: v.to(device, non_blocking=True) for k, v in loader.get(step).items()}
+            g = step_generator(tc.seed, step)
+            torch.manual_seed(tc.seed * 7919 + step * 31 + rank)  # dropout
+            with autocast:
+                terms = compute_losses(net, batch, cfg, g, tc.batch_size, rank * local_b, world)
+            loss = terms["loss"]
+            # every rank stops on the same step, before any non-finite update is applied or saved
+            finite = bool(torch.isfinite(loss.detach()))
+            if not all_ranks_agree(finite, world):
+                value = loss.item() if not finite else "non-finite on another rank"
+                values = {k: float(v.detach()) for k, v in terms.items()}
+                msg = (
+                    f"loss became {value} at step {step} (terms on rank {rank}: {values}); "
+                    f"the last good checkpoint is kept in {out_dir}"
+                )
+                raise TrainingDiverged(msg)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            # after DDP's all-reduce the gradients, hence their norm, are the same on every rank
+            grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+            if not torch.isfinite(grad_norm):
+                raise TrainingDiverged(
+                    f"gradient norm became {grad_norm.item()} at step {step} with a finite loss "
+                    f"({loss.item():.4g}); no update was applied, the last good checkpoint is kept "
+                    f"in {out_dir}"
+                )
+            opt.step()
+            done = step + 1
+            last = {k: float(v.detach()) for k, v in terms.items()}
+            if rank == 0 and (done % tc.log_every == 0 or done == end):
+                el = time.perf_counter() - t0
+                writer.writerow(
+                    [
+                        done,
+                        last["loss"],
+                        last["loss_z"],
+                        last["loss_a"],
+                        last["sigreg"],
+                        lr,
+                        round(el, 2),
+                    ]
+                )
+                fcsv.flush()
+                if tb is not None:
+                    for k, v in last.items():
+                        tb.add_scalar(f"train/{k}", v, done)
+                    tb.add_scalar("train/lr", lr, done)
+                bar.set_postfix(
+                    loss=f"{last['loss']:.3f}",
+                    z=f"{last['loss_z']:.3f}",
+                    a=f"{last['loss_a']:.3f}",
+                    sig=f"{last['sigreg']:.2f}",
+                )
+            if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
+                checkpoint.save(
+                    out_dir,
+                    model,
+                    cfg,
+                    ds.normaliser,
                     done,
-                    last["loss"],
-                    last["loss_z"],
-                    last["loss_a"],
-                    last["sigreg"],
-                    lr,
-                    round(el, 2),
-                ]
-            )
-            fcsv.flush()
-            if tb is not None:
-                for k, v in last.items():
-                    tb.add_scalar(f"train/{k}", v, done)
-                tb.add_scalar("train/lr", lr, done)
-            bar.set_postfix(
-                loss=f"{last['loss']:.3f}",
-                z=f"{last['loss_z']:.3f}",
-                a=f"{last['loss_a']:.3f}",
-                sig=f"{last['sigreg']:.2f}",
-            )
-        if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
-            checkpoint.save(
-                out_dir,
-                model,
-                cfg,
-                ds.normaliser,
-                done,
-                opt,
-                meta={
-                    "data": str(data_path),
-                    "total_steps": total,
-                    "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
-                    "skipped_episodes": ds.skipped_episodes,
-                },
-            )
+                    opt,
+                    meta={
+                        "data": str(data_path),
+                        "total_steps": total,
+                        "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
+                        "skipped_episodes": ds.skipped_episodes,
+                    },
+                )
+    finally:
+        loader.close()
     bar.close()
     if rank == 0:
         fcsv.close()
@@ -282,6 +277,8 @@ def train(
         "steps": end,
         "total_steps": total,
         "seconds": time.perf_counter() - t0,
+        # the time the loop waited for data, of the whole run: the data share of a step
+        "data_wait_seconds": loader.wait_seconds,
         "last": last,
         "out": str(out_dir),
     }

@@ -22,6 +22,13 @@ from ..model.sigreg import random_projections, sigreg
 from .modes import sample_taus
 
 
+def training_autocast(precision: str, device: str) -> torch.autocast:
+    """bf16 autocast of the forward pass, or none; weights and optimiser stay fp32."""
+    kind = "cuda" if str(device).startswith("cuda") else "cpu"
+    bf16 = precision == "bf16" or (precision == "auto" and kind == "cuda")
+    return torch.autocast(kind, dtype=torch.bfloat16, enabled=bf16)
+
+
 def predictor_loss(
     predictor: Predictor,
     z: torch.Tensor,
