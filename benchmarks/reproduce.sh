@@ -62,6 +62,8 @@ $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2
   --out "$R/rows-per-call.json"
 $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
 $P benchmarks/train_throughput.py --repeats $REPEATS_SHORT --out "$R/train-throughput.json"
+$P benchmarks/bf16_training.py --data "$D/tworoom-cpu.h5" --steps $((STEPS < 300 ? 30 : 300)) \
+  --out "$R/bf16-training.json" --plot "$R/bf16-training.png"
 
 # the core install (no simulators): Two-Room end to end in a fresh venv
 RESULTS="$R" bash benchmarks/core_install.sh
