@@ -38,6 +38,9 @@ def main() -> None:
         "pytest_seconds": float(secs[-1]) if secs else None,
         "wall_seconds_including_ruff": wall,
         "max_rss_kib_of_children": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+        # pytest's short summary and each failure's last lines, when something failed
+        "failures": re.findall(r"^(?:FAILED|ERROR) .*$", out, re.M),
+        "failure_details": re.findall(r"^E  .*$", out, re.M)[:40],
     }
     write_result(args.out, doc)
 
