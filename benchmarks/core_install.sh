@@ -10,6 +10,7 @@ W=$(mktemp -d)
 python3.11 -m venv "$V"
 "$V/bin/pip" install -q torch==2.13.0   # the machine's CPU wheel (see README: CUDA machines)
 "$V/bin/pip" install -q .
+rm -rf build   # what setuptools leaves in the source tree
 "$V/bin/python" - <<'PY'
 import importlib.util as u
 missing = [m for m in ("pymunk", "mujoco", "dm_control", "ogbench") if u.find_spec(m)]
