@@ -179,6 +179,17 @@ def load_weights(
     model.load_state_dict({k: v.to(map_location) for k, v in state.items()})
 
 
+def config_of(doc: dict) -> Config:
+    """The config of a checkpoint's doc (`read_doc`), with plan values left unset (None)
+    taken from the defaults of the env its data came from (config.ENV_PLAN_DEFAULTS)."""
+    try:
+        cfg = Config.from_json(doc["config"])
+    except ConfigError as e:
+        raise CheckpointError(f"{doc['folder']}/config.json: {e}") from None
+    cfg.plan = cfg.plan.resolved(doc.get("meta", {}).get("dataset_attrs", {}).get("env"))
+    return cfg
+
+
 def load(path: str | os.PathLike, map_location: str = "cpu") -> tuple:
     """-> (WorldModel in eval mode, Config, Normaliser, doc dict).
 
@@ -188,19 +199,13 @@ def load(path: str | os.PathLike, map_location: str = "cpu") -> tuple:
     from .model.world_model import WorldModel
 
     doc = read_doc(path)
-    where = f"{doc['folder']}/config.json"
-    try:
-        cfg = Config.from_json(doc["config"])
-    except ConfigError as e:
-        raise CheckpointError(f"{where}: {e}") from None
+    cfg = config_of(doc)
     norm = Normaliser.from_json(
         doc["normaliser"],
-        source=f"{where} normaliser",
+        source=f"{doc['folder']}/config.json normaliser",
         widths={"action": cfg.raw_action_dim},
         error=CheckpointError,
     )
-    env = doc.get("meta", {}).get("dataset_attrs", {}).get("env")
-    cfg.plan = cfg.plan.resolved(env)  # per-env inference defaults (config.ENV_PLAN_DEFAULTS)
     with torch.device("meta"):
         shapes = WorldModel(cfg).state_dict()
     _check_header(Path(doc["folder"]) / "model.safetensors", shapes)

@@ -10,15 +10,12 @@ def plan_from_flags(checkpoint_path: str, flags: list[str]) -> dict:
     import dataclasses
 
     from .. import checkpoint
-    from ..config import Config
     from ..config_cli import parse_flags
 
     bad = [f for f in flags if f.startswith("--") and not f.startswith("--plan.")]
     if bad:
         raise ConfigError(f"eval takes plan.* config flags only, got {bad[0]}")
-    doc = checkpoint.read_doc(checkpoint_path)
-    base = Config.from_json(doc["config"])
-    base.plan = base.plan.resolved(doc.get("meta", {}).get("dataset_attrs", {}).get("env"))
+    base = checkpoint.config_of(checkpoint.read_doc(checkpoint_path))
     new = parse_flags(base, flags, "qantara eval").plan
     old = base.plan
     return {
