@@ -36,6 +36,7 @@ from qantara.config import preset  # noqa: E402
 from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 from qantara.train.objective import compute_losses, training_autocast  # noqa: E402
+from qantara.train.optim import make_optimizer  # noqa: E402
 
 
 def toy(cfg):
@@ -71,7 +72,7 @@ def timed(fn, device: str, repeats: int, warmup: int) -> list[float]:
 def training(cfg, device: str, steps: int, precision: str) -> dict:
     torch.manual_seed(0)
     model = WorldModel(cfg).to(device).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
+    opt = make_optimizer(model, cfg.train)
     B, S, T = cfg.train.batch_size, cfg.encoder.image_size, cfg.num_frames
     g = torch.Generator(device="cpu").manual_seed(0)
     batch = {

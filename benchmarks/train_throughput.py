@@ -1,121 +1,189 @@
-"""Training throughput (samples/s) and peak memory of the cpu preset (and paper on a GPU).
+"""Training-step speed: the cpu preset's full step and the paper predictor's training step,
+fp32 and bf16, this code against an earlier commit's, measured in one run.
 
-Also times the encoder candidates considered for the cpu preset, forward + backward
-on one batch of frames, which is how the preset's CNN was chosen.
+    python benchmarks/train_throughput.py [--baseline 86e8a84] [--repeats 5]
+        [--out results/train-throughput.json]
 
-    python benchmarks/train_throughput.py [--steps 6] [--out results/train-throughput.json]
+The earlier commit is checked out in a temporary git worktree and timed by this same
+file in `--worker` mode with that commit's package on the path, one process after the
+other (never in parallel). A worker times only what both versions define the same
+way: the preset, WorldModel, compute_losses / predictor_loss and the optimiser of
+that version's training loop. Also times the encoder candidates considered for the
+cpu preset (forward + backward of 256 frames), which is how its encoder was chosen.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import shlex
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import torch
 
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import configured, median_seconds, parse_args, write_result  # noqa: E402
-
-from qantara.model.encoder import Encoder, EncoderConfig  # noqa: E402
-from qantara.model.world_model import WorldModel  # noqa: E402
-from qantara.train.loop import step_generator  # noqa: E402
-from qantara.train.objective import compute_losses, training_autocast  # noqa: E402
+from _timing import median_seconds  # noqa: E402
 
 
-def step_time(name: str, device: str, repeats: int) -> dict:
-    cfg = configured(name).with_action_dim(2)
+def _optimizer(model, cfg):
+    """The optimiser of the version under test (the fused AdamW since it was added)."""
+    try:
+        from qantara.train.optim import make_optimizer
+    except ImportError:  # versions before train/optim.py: AdamW's default loop
+        return torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
+    return make_optimizer(model, cfg.train)
+
+
+def _autocast(precision: str):
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
+def full_step(precision: str, repeats: int) -> dict:
+    """One cpu-preset training step: encode 64 clips x 4 frames, all losses, AdamW."""
+    from qantara.config import preset
+    from qantara.model.world_model import WorldModel
+    from qantara.train.loop import step_generator
+    from qantara.train.objective import compute_losses
+
+    torch.manual_seed(0)
+    cfg = preset("cpu").with_action_dim(2)
     B, S = cfg.train.batch_size, cfg.encoder.image_size
-    model = WorldModel(cfg).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    model = WorldModel(cfg)
+    opt = _optimizer(model, cfg)
     batch = {
-        "pixels": torch.randint(
-            0, 255, (B, cfg.num_frames, S, S, 3), dtype=torch.uint8, device=device
-        ),
-        "action": torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim, device=device),
+        "pixels": torch.randint(0, 255, (B, cfg.num_frames, S, S, 3), dtype=torch.uint8),
+        "action": torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim),
     }
-    autocast = training_autocast(cfg.train.precision, device)
     step = [0]
 
     def one():
-        with autocast:
+        with _autocast(precision):
             loss = compute_losses(model, batch, cfg, step_generator(0, step[0]), B, 0, 1)["loss"]
         opt.zero_grad()
         loss.backward()
         opt.step()
         step[0] += 1
-        if device == "cuda":
-            torch.cuda.synchronize()
 
-    if device == "cuda":
-        torch.cuda.reset_peak_memory_stats()
     sec = median_seconds(one, repeats=repeats, warmup=2)
-    out = {
-        "preset": name,
-        "device": device,
-        "batch_size": B,
-        "predictor_rows": B * len(cfg.objective.modes),
+    return {
+        "precision": precision,
         "seconds_per_step": sec,
         "samples_per_s": B / sec,
+        "batch_size": B,
+        "decoder": model.decoder is not None,
         "parameters": model.num_parameters(),
     }
-    if device == "cuda":
-        out["peak_gpu_memory_mib"] = torch.cuda.max_memory_allocated() / 2**20
-    return out
+
+
+def paper_predictor(precision: str, repeats: int) -> dict:
+    """The paper predictor's forward + backward at B = 128 clips x 5 modes (640 rows of
+    8 tokens), from latents: the predictor's share of a paper-preset step."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from qantara.config import preset
+    from qantara.model.world_model import WorldModel
+    from qantara.train.loop import step_generator
+    from qantara.train.objective import predictor_loss
+
+    torch.manual_seed(0)
+    cfg = preset("paper").with_action_dim(2)
+    B, D = cfg.train.batch_size, cfg.predictor.latent_dim
+    pred = WorldModel(cfg).predictor
+    z0 = torch.randn(B, cfg.num_frames, D)
+    act = torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim)
+    kernel = getattr(cfg.train, "attention_kernel", None)
+    kw = {"kernel": kernel} if kernel else {}
+
+    def one():
+        z = z0.clone().requires_grad_()
+        with _autocast(precision):
+            out = predictor_loss(pred, z, act, cfg.objective, step_generator(0, 0), **kw)
+        (out["loss_z"] + out["loss_a"]).backward()
+
+    with FlopCounterMode(display=False) as counter:
+        one()
+    gflop = counter.get_total_flops() / 1e9
+    sec = median_seconds(one, repeats=repeats, warmup=1)
+    return {
+        "precision": precision,
+        "fwd_bwd_ms": sec * 1e3,
+        "gflop": gflop,
+        "gflop_per_s": gflop / sec,
+        "rows": B * len(cfg.objective.modes),
+    }
+
+
+def measure(repeats: int) -> dict:
+    import qantara
+
+    return {
+        "package": str(Path(qantara.__file__).parent),
+        "cpu_preset_step": [full_step(p, repeats) for p in ("fp32", "bf16")],
+        "paper_predictor": [paper_predictor(p, max(3, repeats // 2)) for p in ("fp32", "bf16")],
+    }
+
+
+def baseline(rev: str, repeats: int) -> dict:
+    """`measure` of commit `rev`, in a worktree, by this file in worker mode."""
+    sha = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", rev], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        tree, out = Path(tmp) / "tree", Path(tmp) / "out.json"
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            env = {**os.environ, "PYTHONPATH": str(tree / "src")}
+            cmd = [sys.executable, __file__, "--worker", str(out), "--repeats", str(repeats)]
+            subprocess.run(cmd, check=True, env=env, cwd=tmp)
+            doc = json.loads(out.read_text())
+        finally:
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
+            )
+    return {"commit": sha, **doc}
 
 
 def encoder_candidates(repeats: int) -> list[dict]:
+    from qantara.model.encoder import Encoder, EncoderConfig
+
     px = torch.randint(0, 255, (256, 64, 64, 3), dtype=torch.uint8)  # 64 clips x 4 frames
+    common = {"kind": "cnn", "image_size": 64, "latent_dim": 64, "projector_hidden": 512}
+    vit = {"kind": "vit", "image_size": 64, "patch": 8, "latent_dim": 64, "projector_hidden": 512}
     cands = {
-        "cnn 16-32-64-128 (chosen)": EncoderConfig(
-            kind="cnn",
-            image_size=64,
-            cnn_channels=(16, 32, 64, 128),
-            latent_dim=64,
-            projector_hidden=512,
+        "cnn stem 4, 32-64-128 (chosen)": EncoderConfig(
+            **common, cnn_channels=(32, 64, 128), cnn_stem=4
         ),
-        "cnn 32-64-96-128": EncoderConfig(
-            kind="cnn",
-            image_size=64,
-            cnn_channels=(32, 64, 96, 128),
-            latent_dim=64,
-            projector_hidden=512,
+        "cnn stem 2, 16-32-64-128 (the earlier choice)": EncoderConfig(
+            **common, cnn_channels=(16, 32, 64, 128)
         ),
+        "cnn stem 4, 32-64-128-256": EncoderConfig(
+            **common, cnn_channels=(32, 64, 128, 256), cnn_stem=4
+        ),
+        "cnn stem 2, 32-64-96-128": EncoderConfig(**common, cnn_channels=(32, 64, 96, 128)),
         "vit patch 8, width 96, depth 3": EncoderConfig(
-            kind="vit",
-            image_size=64,
-            patch=8,
-            width=96,
-            depth=3,
-            heads=3,
-            mlp_dim=384,
-            latent_dim=64,
-            projector_hidden=512,
-        ),
-        "vit patch 8, width 128, depth 4": EncoderConfig(
-            kind="vit",
-            image_size=64,
-            patch=8,
-            width=128,
-            depth=4,
-            heads=4,
-            mlp_dim=512,
-            latent_dim=64,
-            projector_hidden=512,
+            **vit, width=96, depth=3, heads=3, mlp_dim=384
         ),
     }
     rows = []
     for name, cfg in cands.items():
         enc = Encoder(cfg)
-        sec = median_seconds(lambda enc=enc: enc(px).sum().backward(), repeats=repeats)
         rows.append(
             {
                 "encoder": name,
                 "parameters": sum(p.numel() for p in enc.parameters()),
-                "fwd_bwd_seconds_256_frames": sec,
+                "fwd_bwd_seconds_256_frames": median_seconds(
+                    lambda enc=enc: enc(px).sum().backward(), repeats=repeats
+                ),
             }
         )
     return rows
@@ -124,17 +192,34 @@ def encoder_candidates(repeats: int) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--baseline", default=None, help="a commit to time beside this code")
     ap.add_argument("--out", default="results/train-throughput.json")
-    args = parse_args(ap)
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:  # inside baseline(): this version's numbers only
+        Path(args.worker).write_text(json.dumps(measure(args.repeats)))
+        return
+    sys.path.insert(0, str(ROOT / "src"))
+    from _timing import write_result
+
     doc = {
         "command": "python benchmarks/train_throughput.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
-        "presets": [step_time("cpu", "cpu", args.repeats)],
     }
-    doc["peak_rss_mib_cpu_preset"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    if torch.cuda.is_available():
-        doc["presets"].append(step_time("paper", "cuda", args.repeats))
+    if args.baseline:
+        doc["before"] = baseline(args.baseline, args.repeats)
+    doc["after"] = measure(args.repeats)
+    doc["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if args.baseline:
+        b, a = doc["before"], doc["after"]
+        doc["speedup"] = {
+            f"cpu_preset_step_{x['precision']}": x["seconds_per_step"] / y["seconds_per_step"]
+            for x, y in zip(b["cpu_preset_step"], a["cpu_preset_step"])
+        } | {
+            f"paper_predictor_{x['precision']}": x["fwd_bwd_ms"] / y["fwd_bwd_ms"]
+            for x, y in zip(b["paper_predictor"], a["paper_predictor"])
+        }
     doc["encoder_candidates_cpu"] = encoder_candidates(args.repeats)
     write_result(args.out, doc)
 

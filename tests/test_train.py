@@ -8,8 +8,9 @@ import torch
 from qantara import checkpoint
 from qantara.data.clips import ClipDataset
 from qantara.train import loop
-from qantara.train.loop import TrainingDiverged, lr_at, step_generator, train
+from qantara.train.loop import TrainingDiverged, step_generator, train
 from qantara.train.objective import compute_losses
+from qantara.train.optim import lr_at
 
 from .conftest import tiny_config
 

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Literal
 
 from .errors import ConfigError
-from .model.encoder import EncoderConfig
+from .model.encoder import DecoderConfig, EncoderConfig
 from .model.layout import EDGES, PAPER_MODES
 from .model.predictor import PredictorConfig
 
@@ -56,6 +56,9 @@ class TrainConfig:
     # on CPUs, where bf16 follows the fp32 curve but was not shown faster
     # (results/bf16-training.json)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
+    # the predictor's attention in training: explicit scores (autograd backward), 12% faster
+    # than the library's fused kernel on a CPU at 8 tokens a row, or the fused kernel
+    attention_kernel: Literal["explicit", "fused"] = "explicit"
 
 
 # Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
@@ -125,6 +128,7 @@ class Config:
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)  # what training minimises
     train: TrainConfig = field(default_factory=TrainConfig)  # optimiser and schedule
     plan: PlanConfig = field(default_factory=PlanConfig)  # inference defaults
+    decoder: DecoderConfig = field(default_factory=DecoderConfig)  # latents -> pixels, to look at
     num_frames: int = 4  # frames per training clip: history 3 + the target
     frameskip: int = 5  # env steps between frames; one action token holds this many actions
     raw_action_dim: int = 2  # the env's action size (set from the data)
@@ -189,6 +193,18 @@ class Config:
                 raise ConfigError(f"{name} must be >= 1, got {v}")
         if not self.encoder.cnn_channels:
             raise ConfigError("encoder.cnn_channels must list at least one layer's channels")
+        for name, chans in (
+            ("encoder.cnn_channels", self.encoder.cnn_channels),
+            ("decoder.channels", self.decoder.channels),
+        ):
+            if not chans or any(c < 8 or c % 8 for c in chans):
+                raise ConfigError(
+                    f"{name} must be multiples of 8 (GroupNorm has 8 groups), got {list(chans)}"
+                )
+        if self.decoder.frames < 0:
+            raise ConfigError(f"decoder.frames must be >= 0, got {self.decoder.frames}")
+        if self.encoder.cnn_stem not in (2, 4):
+            raise ConfigError(f"encoder.cnn_stem must be 2 or 4, got {self.encoder.cnn_stem!r}")
         if self.encoder.kind not in ("vit", "cnn"):
             raise ConfigError(f"encoder.kind must be 'vit' or 'cnn', got {self.encoder.kind!r}")
         if self.encoder.kind == "vit" and self.encoder.image_size % self.encoder.patch:
@@ -201,7 +217,7 @@ class Config:
                 f"encoder.width {self.encoder.width} is not divisible by encoder.heads "
                 f"{self.encoder.heads}"
             )
-        for sec in ("encoder", "predictor", "objective", "train", "plan"):
+        for sec in ("encoder", "predictor", "objective", "train", "plan", "decoder"):
             for f in dataclasses.fields(getattr(self, sec)):
                 v = getattr(getattr(self, sec), f.name)
                 if isinstance(v, float) and not math.isfinite(v):
@@ -255,8 +271,9 @@ def _typed(value, t, key: str):
             return None
         (t,) = [o for o in options if o is not type(None)]
     if typing.get_origin(t) is Literal:
-        if value not in typing.get_args(t):
-            raise ConfigError(f"{key} must be one of {list(typing.get_args(t))}, got {value!r}")
+        options = typing.get_args(t)
+        if value not in options or type(value) not in {type(o) for o in options}:
+            raise ConfigError(f"{key} must be one of {list(options)}, got {value!r}")
         return value
     if typing.get_origin(t) is tuple:
         if not isinstance(value, list | tuple):
@@ -295,22 +312,28 @@ def _build(cls, d: dict, prefix: str = ""):
 def preset(name: str) -> Config:
     """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores)."""
     if name == "paper":
-        return Config(preset="paper").validate()
+        return Config(preset="paper", objective=ObjectiveConfig(w_decoder=1.0)).validate()
     if name == "cpu":
         D = 64
         cfg = Config(
             preset="cpu",
+            # a stride-4 stem then 32-64-128: 2x faster than the stride-2 16-32-64-128
+            # stack it replaced, whose 32 px feature maps cost most of the step
+            # (results/train-throughput.json, encoder_candidates_cpu)
             encoder=EncoderConfig(
                 kind="cnn",
                 image_size=64,
-                cnn_channels=(16, 32, 64, 128),
+                cnn_channels=(32, 64, 128),
+                cnn_stem=4,
                 latent_dim=D,
                 projector_hidden=512,
             ),
+            # the encoder's mirror, 32 decoded frames a step: about 5% of a step
+            decoder=DecoderConfig(kind="transpose", channels=(128, 64, 32), frames=32),
             predictor=PredictorConfig(
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
             ),
-            objective=ObjectiveConfig(sigreg_projections=256),
+            objective=ObjectiveConfig(sigreg_projections=256, w_decoder=1.0),
             train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
             plan=PlanConfig(state_steps=2),
         )

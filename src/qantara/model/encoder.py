@@ -26,6 +26,10 @@ class EncoderConfig:
     heads: int = 3  # ViT attention heads (vit only)
     mlp_dim: int = 768  # ViT MLP hidden size (vit only)
     cnn_channels: tuple[int, ...] = (32, 64, 128, 256)  # channels of each stride-2 stage (cnn)
+    # first stage's downsampling (cnn): 2, a 4x4 stride-2 conv like every later stage, or 4,
+    # a 4x4 stride-4 patchify conv, which skips the full-resolution feature maps whose
+    # elementwise work (norm, activation and their backward) dominated the step
+    cnn_stem: Literal[2, 4] = 2
     latent_dim: int = 192  # D: size of a frame's latent z
     projector_hidden: int = 2048  # hidden size of the BatchNorm MLP projector onto z
 
@@ -75,14 +79,20 @@ class ViTBackbone(nn.Module):
 
 
 class CNNBackbone(nn.Module):
-    """Strided conv stack + global average pool: a fraction of a ViT's cost at 64 px."""
+    """Strided conv stack + global average pool: a fraction of a ViT's cost at 64 px.
+
+    Each stage halves the resolution (the first by `cnn_stem`) and adds a 3x3 conv,
+    each conv followed by GroupNorm and GELU."""
 
     def __init__(self, cfg: EncoderConfig):
         super().__init__()
+        if cfg.cnn_stem not in (2, 4):
+            raise ConfigError(f"encoder.cnn_stem must be 2 or 4, got {cfg.cnn_stem!r}")
         layers, c_in = [], 3
-        for c in cfg.cnn_channels:
+        for i, c in enumerate(cfg.cnn_channels):
+            down = nn.Conv2d(c_in, c, 4, 4, 0) if i == 0 and cfg.cnn_stem == 4 else None
             layers += [
-                nn.Conv2d(c_in, c, 4, 2, 1),
+                down or nn.Conv2d(c_in, c, 4, 2, 1),
                 nn.GroupNorm(8, c),
                 nn.GELU(),
                 nn.Conv2d(c, c, 3, 1, 1),
@@ -120,25 +130,52 @@ class Encoder(nn.Module):
         return self.projector(self.backbone(x)).reshape(*lead, -1)
 
 
-class Decoder(nn.Module):
-    """Latent -> image, for visualising predictions only (trained on detached latents)."""
+@dataclass
+class DecoderConfig:
+    """The visualisation decoder (trained only when objective.w_decoder > 0)."""
 
-    def __init__(self, latent_dim: int, image_size: int, channels=(128, 64, 32, 16, 16, 16)):
+    # upsample: SPEC's (bilinear x2, conv3x3, GroupNorm, GELU per stage, ~1.3M at 224 px);
+    # transpose: the encoder's mirror (stride-2 transposed convs, a stride-4 transposed conv
+    # out), several times cheaper at 64 px, for CPUs
+    kind: Literal["upsample", "transpose"] = "upsample"
+    channels: tuple[int, ...] = (128, 64, 32, 16, 16, 16)  # feature maps from coarse to fine
+    frames: int = 0  # predicted latents decoded per step (0: all of the forward mode's)
+
+
+class Decoder(nn.Module):
+    """Latent -> image, for visualising latents and predictions only.
+
+    It learns from detached predicted latents, so the world model never sees its loss."""
+
+    def __init__(self, latent_dim: int, image_size: int, cfg: DecoderConfig | None = None):
         super().__init__()
+        cfg = cfg or DecoderConfig()
+        channels = cfg.channels
         ups = len(channels) - 1
-        if image_size % (2**ups):
-            raise ConfigError(f"decoder image_size {image_size} must be divisible by {2**ups}")
-        self.s0, self.c0 = image_size // 2**ups, channels[0]
+        scale = 2**ups * (4 if cfg.kind == "transpose" else 1)
+        if cfg.kind not in ("upsample", "transpose"):
+            raise ConfigError(f"decoder.kind must be 'upsample' or 'transpose', got {cfg.kind!r}")
+        if image_size % scale:
+            raise ConfigError(
+                f"encoder.image_size {image_size} must be divisible by {scale} for a "
+                f"{cfg.kind} decoder with {len(channels)} channel stages"
+            )
+        self.s0, self.c0 = image_size // scale, channels[0]
         self.fc = nn.Linear(latent_dim, channels[0] * self.s0 * self.s0)
-        layers = [nn.GELU()]
+        layers: list[nn.Module] = [nn.GELU()]
         for c_in, c_out in zip(channels[:-1], channels[1:]):
-            layers += [
-                nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
-                nn.Conv2d(c_in, c_out, 3, 1, 1),
-                nn.GroupNorm(8, c_out),
-                nn.GELU(),
-            ]
-        layers.append(nn.Conv2d(channels[-1], 3, 3, 1, 1))
+            if cfg.kind == "upsample":
+                up = [
+                    nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False),
+                    nn.Conv2d(c_in, c_out, 3, 1, 1),
+                ]
+            else:
+                up = [nn.ConvTranspose2d(c_in, c_out, 4, 2, 1)]
+            layers += [*up, nn.GroupNorm(8, c_out), nn.GELU()]
+        if cfg.kind == "upsample":
+            layers.append(nn.Conv2d(channels[-1], 3, 3, 1, 1))
+        else:
+            layers.append(nn.ConvTranspose2d(channels[-1], 3, 4, 4, 0))
         self.net = nn.Sequential(*layers)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
@@ -147,3 +184,11 @@ class Decoder(nn.Module):
         x = self.fc(z.reshape(-1, z.shape[-1])).view(-1, self.c0, self.s0, self.s0)
         x = self.net(x)
         return x.reshape(*lead, *x.shape[1:])
+
+
+def to_pixels(images: torch.Tensor) -> torch.Tensor:
+    """ImageNet-normalised (..., 3, S, S) -> uint8 (..., S, S, 3), for showing decoded frames."""
+    mean = torch.tensor(IMAGENET_MEAN, device=images.device).view(3, 1, 1)
+    std = torch.tensor(IMAGENET_STD, device=images.device).view(3, 1, 1)
+    x = (images.float() * std + mean).clamp(0, 1).mul(255).round().to(torch.uint8)
+    return x.movedim(-3, -1)

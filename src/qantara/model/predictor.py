@@ -74,18 +74,24 @@ class Attention(nn.Module):
         tiny, and tiny bf16 matmuls and conversions cost more than they save on a CPU.
         """
         B, N, _ = x.shape
-        qkv = self.qkv(x).float().view(B, N, 3, self.h, self.dh)
-        w = torch.stack([self.q_norm.weight, self.k_norm.weight]).float()[:, None]  # (2, 1, dh)
-        qk = F.rms_norm(qkv[:, :, :2], (self.dh,), eps=1e-6) * w  # (B, N, 2, h, dh)
+        # split and unbind, never indexing: their backward is one cat, not a zero-filled
+        # buffer per piece (which cost a quarter of the paper predictor's backward)
+        qk, v = self.qkv(x).float().view(B, N, 3, self.h, self.dh).split([2, 1], dim=2)
+        q, k = qk.unbind(2)
+        q = F.rms_norm(q, (self.dh,), self.q_norm.weight.float(), 1e-6)
+        k = F.rms_norm(k, (self.dh,), self.k_norm.weight.float(), 1e-6)
+        qk = torch.stack([q, k], 2)  # (B, N, 2, h, dh)
         qk = apply_rope(qk, rope[:, None, None]).permute(2, 0, 3, 1, 4).contiguous()
-        return qk[0], qk[1], qkv[:, :, 2].transpose(1, 2).contiguous()
+        q, k = qk.unbind(0)
+        return q, k, v.squeeze(2).transpose(1, 2).contiguous()
 
     def forward(self, x, rope, prefix: tuple | None, masks: dict, kernel: str | None = None):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`.
 
-        kernel: "fused" (the library's kernel and its backward: training) or "explicit"
-        (scores by hand: inference, and the only one that takes a cached `prefix`);
-        None picks "fused" when gradients are on and there is no prefix.
+        kernel: "explicit" (scores by hand, autograd's backward; the only one that takes a
+        cached `prefix`) or "fused" (the library's kernel and its backward); None picks
+        "fused" when gradients are on and there is no prefix. Training takes
+        `train.attention_kernel`.
         """
         B, N, _ = x.shape
         q, k, v = self.keys_values(x, rope)
@@ -113,13 +119,13 @@ class Attention(nn.Module):
         return out.view(2, B, n, -1).permute(1, 2, 0, 3).reshape(B, N, -1), (k, v)
 
     def _fused_attention(self, q, k, v, bias):
-        """Training: the library kernel and its backward, one pass per key modality."""
+        """The library kernel and its backward, one pass per key modality."""
         p = self.dropout if self.training else 0.0
         outs = [F.scaled_dot_product_attention(q, k, v, attn_mask=m, dropout_p=p) for m in bias]
         return torch.stack(outs, 2).flatten(2, 3)  # (B, h, S*N, dh)
 
     def _small_attention(self, q, k, v, prefix, bias):
-        """Inference, a few keys per query: explicit scores beat the fused kernel's per-row
+        """Explicit scores, a few keys per query: they beat the fused kernel's per-row
         overhead on a CPU, and the split passes share one score matrix."""
         N = q.shape[2]
         s = q @ k.transpose(-1, -2)
@@ -130,10 +136,9 @@ class Attention(nn.Module):
         e = (s - s.amax(-1, keepdim=True)).exp()
         p = e / e.sum(-1, keepdim=True)
         p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
-        o = p[..., -N:] @ v
-        if prefix is not None:
-            o = o + p[..., :-N] @ prefix[1]
-        return o
+        if prefix is None:
+            return p @ v
+        return p[..., -N:] @ v + p[..., :-N] @ prefix[1]
 
     def fused_out(self):
         """(2, S*inner, W) weights and (2, 1, W) biases, action queries first.
@@ -192,26 +197,17 @@ class Block(nn.Module):
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
 
-    def modulation(self, temb):
-        """AdaLN-zero shift, 1 + scale and gate for both sub-layers, per token (or one
-        row of tokens broadcast over the batch)."""
-        mod = self.ada(temb)
-        W = mod.shape[-1] // 6
-        one = mod.new_zeros(mod.shape[-1])
-        one[W : 2 * W] = 1
-        one[4 * W : 5 * W] = 1
-        return (mod + one).chunk(6, dim=-1)
-
-    def forward(self, x, temb, rope, prefix, masks, kernel: str | None = None):
-        sh1, sc1, g1, sh2, sc2, g2 = self.modulation(temb)
+    def forward(self, x, mod, rope, prefix, masks, kernel: str | None = None):
+        """mod: this block's six AdaLN-zero tensors from `Predictor.modulations`."""
+        sh1, sc1, g1, sh2, sc2, g2 = mod
         a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks, kernel)
         x = torch.addcmul(x, g1, a)
         x = torch.addcmul(x, g2, self.mlp(torch.addcmul(sh2, rms_norm(x), sc2)))
         return x, kv
 
-    def keys_values(self, x, temb, rope):
+    def keys_values(self, x, mod, rope):
         """Only this block's keys and values (what a cache needs from the last block)."""
-        sh1, sc1 = self.modulation(temb)[:2]
+        sh1, sc1 = mod[:2]
         _, k, v = self.attn.keys_values(torch.addcmul(sh1, rms_norm(x), sc1), rope)
         return k, v
 
@@ -272,8 +268,7 @@ class Predictor(nn.Module):
             a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
         z_tok = self.z_in(z_slots)
         x = interleave(a_tok + self.modality_emb[ACTION], z_tok + self.modality_emb[STATE])
-        # inference passes one tau row for all rows: embedded and modulated once
-        temb = self.time_emb(interleave(tau_a, tau_z)).to(x.dtype)
+        mods = self.modulations(interleave(tau_a, tau_z), x.dtype)
         q_blocks = block_index(2 * n, dev) + first_block
         q_mods = modality(2 * n, dev)
         if cache is not None:
@@ -285,10 +280,10 @@ class Predictor(nn.Module):
         new = []
         for i, blk in enumerate(self.blocks):
             if not heads and i == len(self.blocks) - 1:
-                new.append(blk.keys_values(x, temb, rope))  # its outputs would go unused
+                new.append(blk.keys_values(x, mods[i], rope))  # its outputs would go unused
                 break
             prefix = cache.kv[i] if cache is not None else None
-            x, kv = blk(x, temb, rope, prefix, masks, kernel)
+            x, kv = blk(x, mods[i], rope, prefix, masks, kernel)
             new.append(kv)
         if not heads:
             v_a = z_hat = None
@@ -308,6 +303,25 @@ class Predictor(nn.Module):
             kv = new
         return v_a, z_hat, KVCache(kv, k_blocks, k_mods)
 
+    def modulations(self, taus: torch.Tensor, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
+        """Every block's AdaLN-zero (shift, 1 + scale, gate) x 2 for per-token taus (B, N).
+
+        Most tokens share a tau (clean context and pinned axes sit at exactly 0 or 1, and
+        inference passes one row for all), so the time embedding and one matmul for all
+        blocks' modulations run on the distinct values only, then are gathered per token.
+        """
+        uniq, inverse = torch.unique(taus, return_inverse=True)
+        h = F.silu(self.time_emb(uniq).to(dtype))
+        weight = torch.cat([b.ada[1].weight for b in self.blocks])
+        bias = torch.cat([b.ada[1].bias for b in self.blocks])
+        W = self.cfg.width
+        one = torch.zeros(6 * W, dtype=bias.dtype, device=bias.device)
+        one[W : 2 * W] = 1
+        one[4 * W : 5 * W] = 1
+        mod = F.linear(h, weight, bias + one.repeat(len(self.blocks)))
+        mod = mod.index_select(0, inverse.flatten()).view(*taus.shape, -1)
+        return [m.chunk(6, dim=-1) for m in mod.chunk(len(self.blocks), dim=-1)]
+
     def full(
         self,
         a_slots: torch.Tensor,
@@ -319,8 +333,8 @@ class Predictor(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Every block from the start token, no cache -> (v_a, z_hat).
 
-        Training uses kernel="fused" (with its backward); the reference inference path
-        (no cache) uses "explicit", which is faster on a CPU for short rows.
+        Training passes `train.attention_kernel`; the reference inference path (no cache)
+        uses "explicit", which is faster on a CPU for short rows.
         """
         return self(a_slots, z_slots, tau_a, tau_z, z_prev, kernel=kernel)
 

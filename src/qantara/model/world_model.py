@@ -20,7 +20,7 @@ class WorldModel(nn.Module):
         self.encoder = Encoder(cfg.encoder)
         self.predictor = Predictor(cfg.predictor)
         self.decoder = (
-            Decoder(cfg.encoder.latent_dim, cfg.encoder.image_size)
+            Decoder(cfg.encoder.latent_dim, cfg.encoder.image_size, cfg.decoder)
             if cfg.objective.w_decoder > 0
             else None
         )

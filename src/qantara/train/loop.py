@@ -27,6 +27,7 @@ from ..model.world_model import WorldModel
 from ..provenance import provenance
 from .batches import BatchPlan, Prefetcher, batch_indices  # noqa: F401  (batch_indices: tests)
 from .objective import compute_losses, training_autocast
+from .optim import lr_at, make_optimizer
 
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
@@ -56,15 +57,6 @@ def _truncate_metrics(path: Path, step: int) -> None:
     buf = io.StringIO(newline="")
     csv.writer(buf).writerows(keep)
     atomic.write_text(path, buf.getvalue())
-
-
-def lr_at(step: int, total: int, peak: float, warmup_frac: float) -> float:
-    """Linear warmup from 0 over warmup_frac of the run, then cosine to 0."""
-    warm = max(1, int(round(warmup_frac * total)))
-    if step < warm:
-        return peak * step / warm
-    p = (step - warm) / max(1, total - warm)
-    return peak * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
 
 
 def step_generator(seed: int, step: int) -> torch.Generator:
@@ -130,7 +122,7 @@ def train(
     total = tc.steps or max(1, int(math.ceil(tc.epochs * len(ds) / tc.batch_size)))
     torch.manual_seed(tc.seed)
     model = WorldModel(cfg).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    opt = make_optimizer(model, tc)
     start = 0
     if doc is not None:
         checkpoint.load_weights(out_dir, model, map_location=device)

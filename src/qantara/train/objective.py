@@ -16,6 +16,7 @@ import torch.nn.functional as F
 
 from ..config import Config, ObjectiveConfig
 from ..distributed import all_gather_with_grad
+from ..model.encoder import preprocess
 from ..model.interpolants import flow_interpolate, flow_velocity_target, state_interpolate
 from ..model.predictor import Predictor
 from ..model.sigreg import random_projections, sigreg
@@ -38,6 +39,7 @@ def predictor_loss(
     global_batch: int | None = None,
     row_offset: int = 0,
     world: int = 1,
+    kernel: str = "explicit",
 ) -> dict[str, torch.Tensor]:
     """z: (B, T+1, D) clean latents; actions: (B, T, A). Replicates the batch once per mode.
 
@@ -71,7 +73,7 @@ def predictor_loss(
     z_slots = torch.cat([zr[:, :1], z_noisy], 1)
     z_anchor = torch.cat([zr[:, :1], z_prev], 1)
     ta_all, tz_all = torch.cat([ones, tau_a], 1), torch.cat([ones, tau_z], 1)
-    v_a, z_hat = predictor.full(a_slots, z_slots, ta_all, tz_all, z_prev=z_anchor, kernel="fused")
+    v_a, z_hat = predictor.full(a_slots, z_slots, ta_all, tz_all, z_anchor, kernel)
     v_a, z_hat = v_a[:, 1:], z_hat[:, 1:]
     err_z = (z_hat.float() - z_next.float()).pow(2).mean(-1)
     err_a = (v_a.float() - flow_velocity_target(ar, eps_a).float()).pow(2).mean(-1)
@@ -90,13 +92,20 @@ def sigreg_loss(z: torch.Tensor, cfg: ObjectiveConfig, g: torch.Generator) -> to
     return sigreg(z.transpose(0, 1), proj)
 
 
-def decoder_loss(decoder, z_hat_forward: torch.Tensor, target_pixels: torch.Tensor) -> torch.Tensor:
-    """MSE of decoded (detached) predicted latents to ImageNet-normalised frames 1..T."""
-    from ..model.encoder import preprocess
+def decoder_loss(
+    decoder, z_hat_forward: torch.Tensor, target_pixels: torch.Tensor, frames: int = 0
+) -> torch.Tensor:
+    """MSE of decoded (detached) predicted latents to ImageNet-normalised frames 1..T.
 
-    img = decoder(z_hat_forward.detach())
-    tgt = preprocess(target_pixels.reshape(-1, *target_pixels.shape[-3:]), img.shape[-1])
-    return F.mse_loss(img.reshape(tgt.shape), tgt)
+    frames > 0 decodes only the first `frames` predictions of the batch: the decoder is
+    for looking at latents, and a subsample per step trains it at a fraction of the cost.
+    """
+    z = z_hat_forward.detach().reshape(-1, z_hat_forward.shape[-1])
+    px = target_pixels.reshape(-1, *target_pixels.shape[-3:])
+    if frames:
+        z, px = z[:frames], px[:frames]
+    img = decoder(z)
+    return F.mse_loss(img, preprocess(px, img.shape[-1]))
 
 
 def compute_losses(
@@ -127,6 +136,7 @@ def compute_losses(
         global_batch=global_batch,
         row_offset=row_offset,
         world=world,
+        kernel=cfg.train.attention_kernel,
     )
     z_all = z
     if world > 1:
@@ -137,7 +147,7 @@ def compute_losses(
     if module.decoder is not None:
         fwd = out["forward_z_hat"]
         if fwd is not None:
-            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:])
+            dec = decoder_loss(module.decoder, fwd, batch["pixels"][:, 1:], cfg.decoder.frames)
             loss = loss + ocfg.w_decoder * dec
             terms["decoder"] = dec
     terms["loss"] = loss

@@ -1,0 +1,121 @@
+"""The predictor against a plain, obviously correct implementation of the same model.
+
+The reference follows SPEC section 1 token by token: per-token AdaLN-zero, QK-norm,
+RoPE on block indices as explicit pair rotations, block-causal attention as one masked
+softmax per key modality with its own output projection, and the residual state head.
+It shares only the parameters with `Predictor`, none of its tricks (distinct-tau
+modulation, fused output projections, complex RoPE, the fused kernel).
+"""
+
+import math
+
+import pytest
+import torch
+
+from qantara.model.layout import ACTION, STATE
+from qantara.model.world_model import WorldModel
+
+from .conftest import randomise_zero_init, tiny_config
+
+
+def _rms(x, weight=None):
+    y = x / torch.sqrt(x.pow(2).mean(-1, keepdim=True) + 1e-6)
+    return y if weight is None else y * weight
+
+
+def _rotate(x, blocks, inv_freq):
+    """x (B, N, H, dh): pair (x[2i], x[2i+1]) of token j rotated by blocks[j] * inv_freq[i]."""
+    ang = blocks[:, None].float() * inv_freq  # (N, dh/2)
+    cos, sin = ang.cos()[None, :, None], ang.sin()[None, :, None]
+    x0, x1 = x[..., 0::2], x[..., 1::2]
+    out = torch.empty_like(x)
+    out[..., 0::2] = x0 * cos - x1 * sin
+    out[..., 1::2] = x0 * sin + x1 * cos
+    return out
+
+
+def reference(pred, a_slots, z_slots, tau_a, tau_z, z_prev):
+    B, n, _ = z_slots.shape
+    N = 2 * n
+    a_tok = pred.a_in(a_slots)
+    a_tok = torch.cat([pred.start_token.expand(B, 1, -1), a_tok[:, 1:]], 1)
+    z_tok = pred.z_in(z_slots)
+    x = torch.empty(B, N, pred.cfg.width)
+    x[:, 0::2] = a_tok + pred.modality_emb[ACTION]
+    x[:, 1::2] = z_tok + pred.modality_emb[STATE]
+    tau = torch.empty(B, N)
+    tau[:, 0::2], tau[:, 1::2] = tau_a, tau_z
+    temb = pred.time_emb(tau)  # every token its own embedding
+    blocks = torch.arange(N) // 2
+    mods = torch.arange(N) % 2
+    H, dh = pred.cfg.heads, pred.cfg.head_dim
+    for blk in pred.blocks:
+        sh1, sc1, g1, sh2, sc2, g2 = blk.ada(temb).chunk(6, -1)
+        h = _rms(x) * (1 + sc1) + sh1
+        att = blk.attn
+        q, k, v = att.qkv(h).view(B, N, 3, H, dh).unbind(2)
+        q = _rotate(_rms(q, att.q_norm.weight), blocks, pred.rope.inv_freq)
+        k = _rotate(_rms(k, att.k_norm.weight), blocks, pred.rope.inv_freq)
+        q, k, v = (t.transpose(1, 2) for t in (q, k, v))  # (B, H, N, dh)
+        out = torch.zeros_like(x)
+        proj = {
+            (STATE, STATE): att.out_zz,
+            (STATE, ACTION): att.out_za,
+            (ACTION, STATE): att.out_az,
+            (ACTION, ACTION): att.out_aa,
+        }
+        for key_mod in (STATE, ACTION):
+            allowed = (blocks[None, :] <= blocks[:, None]) & (mods[None, :] == key_mod)
+            s = (q @ k.transpose(-1, -2)) / math.sqrt(dh)
+            p = s.masked_fill(~allowed, float("-inf")).softmax(-1)
+            o = (p @ v).transpose(1, 2).reshape(B, N, H * dh)
+            for query_mod in (STATE, ACTION):
+                rows = mods == query_mod
+                out[:, rows] = out[:, rows] + proj[(query_mod, key_mod)](o[:, rows])
+        x = x + g1 * out
+        x = x + g2 * blk.mlp(_rms(x) * (1 + sc2) + sh2)
+    x = _rms(x)
+    v_a = pred.action_head(x[:, 0::2])
+    z_hat = z_prev + pred.state_head(x[:, 1::2])
+    return v_a, z_hat
+
+
+@pytest.mark.parametrize("kernel", ["fused", "explicit"])
+def test_predictor_outputs_and_gradients_match_the_plain_reference(kernel):
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    pred = randomise_zero_init(WorldModel(cfg).predictor).train()
+    B, n, D, A = 6, 4, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    a, z, zp = torch.randn(B, n, A), torch.randn(B, n, D), torch.randn(B, n, D)
+    # taus as training draws them: many exactly 0 or 1 (shared), the rest distinct
+    ta = torch.rand(B, n).where(torch.rand(B, n) < 0.5, torch.ones(B, n))
+    tz = torch.rand(B, n).where(torch.rand(B, n) < 0.5, torch.zeros(B, n))
+    target_v, target_z = torch.randn(B, n, A), torch.randn(B, n, D)
+
+    def grads(fn):
+        pred.zero_grad()
+        v_a, z_hat = fn()
+        ((v_a - target_v).pow(2).mean() + (z_hat - target_z).pow(2).mean()).backward()
+        return v_a.detach(), z_hat.detach(), {k: p.grad.clone() for k, p in pred.named_parameters()}
+
+    v_r, z_r, g_r = grads(lambda: reference(pred, a, z, ta, tz, zp))
+    v_p, z_p, g_p = grads(lambda: pred.full(a, z, ta, tz, z_prev=zp, kernel=kernel))
+    torch.testing.assert_close(v_p, v_r, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(z_p, z_r, atol=1e-5, rtol=1e-4)
+    assert set(g_p) == set(g_r)
+    for name in g_r:
+        assert g_r[name].abs().sum() > 0, name  # every parameter reaches the loss
+        torch.testing.assert_close(g_p[name], g_r[name], atol=1e-5, rtol=1e-4, msg=name)
+
+
+def test_distinct_tau_modulation_equals_the_per_token_one():
+    cfg = tiny_config()
+    pred = randomise_zero_init(WorldModel(cfg).predictor)
+    taus = torch.tensor([[1.0, 0.3, 1.0, 0.0], [0.3, 0.0, 1.0, 0.7]])
+    mods = pred.modulations(taus, torch.float32)
+    temb = pred.time_emb(taus)
+    for blk, got in zip(pred.blocks, mods):
+        want = list(blk.ada(temb).chunk(6, -1))
+        want[1], want[4] = want[1] + 1, want[4] + 1
+        for g, w in zip(got, want):
+            torch.testing.assert_close(g, w, atol=1e-6, rtol=1e-5)
