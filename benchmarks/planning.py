@@ -21,13 +21,15 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from _timing import configured, median_seconds, parse_args, write_result  # noqa: E402
 
-from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
+from qantara.config import preset  # noqa: E402
+from qantara.infer.policy import PARADIGMS, inference_dtype, paradigm_class, predictor_in  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 
 
-def random_model(name: str) -> WorldModel:
+def random_model(name: str, model: str = "qantara") -> WorldModel:
     torch.manual_seed(0)
-    model = WorldModel(configured(name).with_action_dim(2)).eval()
+    cfg = configured(name) if model == "qantara" else preset(name, model)
+    model = WorldModel(cfg.with_action_dim(2)).eval()
     with torch.no_grad():  # zero-initialised layers would make the predictor trivial
         for p in model.parameters():
             if p.abs().sum() == 0:
@@ -96,6 +98,25 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
         row["speedup_bf16_cached_over_fp32_full"] = ref / row["cached_bf16_ms"]
         key = "cem_iteration" if paradigm == "cem" else f"{paradigm}_call"
         out[key] = row
+    # the LeWM baseline's CEM iteration (its own rollout: one call per horizon step, no K
+    # steps, no cache), same candidates and horizon, beside Qantara's in this process
+    lewm = random_model(name, "lewm")
+    row = {}
+    for precision in ("fp32", "bf16"):
+        p = paradigm_class("lewm", "cem")(
+            lewm, plan, False, predictor_in(lewm, inference_dtype(precision))
+        )
+        g = torch.Generator().manual_seed(0)
+
+        def call(p=p, g=g):
+            with torch.inference_mode():
+                p.tokens(z1, a1, goal, g)
+
+        row[f"{precision}_ms"] = 1000 * median_seconds(call, repeats)
+    row["qantara_cached_bf16_over_lewm_bf16"] = (
+        out["cem_iteration"]["cached_bf16_ms"] / row["bf16_ms"]
+    )
+    out["lewm_cem_iteration"] = row
     return out
 
 

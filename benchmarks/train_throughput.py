@@ -44,8 +44,9 @@ def _autocast(precision: str):
     return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
-def full_step(precision: str, repeats: int) -> dict:
-    """One cpu-preset training step: encode 64 clips x 4 frames, all losses, AdamW."""
+def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
+    """One cpu-preset training step: encode 64 clips x 4 frames, all losses, AdamW
+    (decoder=False: without the visualisation decoder's share, where the preset has one)."""
     from qantara.config import preset
     from qantara.model.world_model import WorldModel
     from qantara.train.loop import step_generator
@@ -53,6 +54,8 @@ def full_step(precision: str, repeats: int) -> dict:
 
     torch.manual_seed(0)
     cfg = preset("cpu").with_action_dim(2)
+    if not decoder:
+        cfg.objective.w_decoder = 0.0
     B, S = cfg.train.batch_size, cfg.encoder.image_size
     model = WorldModel(cfg)
     opt = _optimizer(model, cfg)
@@ -121,12 +124,16 @@ def paper_predictor(precision: str, repeats: int) -> dict:
 
 def measure(repeats: int) -> dict:
     import qantara
+    from qantara.config import preset
 
-    return {
+    doc = {
         "package": str(Path(qantara.__file__).parent),
         "cpu_preset_step": [full_step(p, repeats) for p in ("fp32", "bf16")],
         "paper_predictor": [paper_predictor(p, max(3, repeats // 2)) for p in ("fp32", "bf16")],
     }
+    if preset("cpu").objective.w_decoder > 0:
+        doc["cpu_preset_step_without_decoder"] = full_step("fp32", repeats, decoder=False)
+    return doc
 
 
 def baseline(rev: str, repeats: int) -> dict:

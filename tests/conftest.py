@@ -15,11 +15,11 @@ def tworoom_file(tmp_path_factory):
     return path
 
 
-def tiny_config():
-    """The cpu preset shrunk so a training step takes milliseconds."""
+def tiny_config(model: str = "qantara"):
+    """The cpu preset (of Qantara or a baseline) shrunk so a training step takes milliseconds."""
     from qantara.config import preset
 
-    cfg = preset("cpu")
+    cfg = preset("cpu", model)
     cfg.encoder.cnn_channels = (8, 8, 16, 16)
     cfg.encoder.projector_hidden = 32
     cfg.encoder.latent_dim = cfg.predictor.latent_dim = 16

@@ -486,13 +486,14 @@ def test_latency_is_per_step_at_batch_one_after_a_warm_up(monkeypatch):
 )
 def test_shipped_checkpoints_load_and_act_with_every_paradigm(folder):
     from qantara import checkpoint, envs
+    from qantara.model.world_model import MODEL_PARADIGMS
 
     path = Path(__file__).parents[1] / "checkpoints" / folder
     model, cfg, norm, doc = checkpoint.load(path)
     env = envs.make(doc["meta"]["dataset_attrs"]["env"], image_size=cfg.encoder.image_size)
     obs, _ = env.reset(seed=0)
     px = obs["pixels"][None]
-    for name in PARADIGMS:
+    for name in MODEL_PARADIGMS[cfg.model]:  # every paradigm that checkpoint serves
         cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 16, 4, 1
         pol = Policy(model, cfg, norm, name, env.action_space.low, env.action_space.high)
         pol.reset(1)

@@ -286,3 +286,11 @@ def test_under_ddp_a_nan_on_one_rank_stops_every_rank(tworoom_file, tmp_path):
     msgs = [(tmp_path / f"rank{r}.txt").read_text() for r in (0, 1)]
     assert all("loss became" in m and "at step 0" in m for m in msgs), msgs
     assert not (tmp_path / "run" / "latest").exists()
+
+
+def test_keep_every_spares_checkpoints_from_pruning(tworoom_file, tmp_path):
+    cfg = tiny_config()
+    cfg.train.steps, cfg.train.ckpt_every, cfg.train.keep_every = 12, 2, 4
+    train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    kept = sorted(int(p.name[5:]) for p in (tmp_path / "run").glob("step_*"))
+    assert kept == [4, 8, 10, 12]  # multiples of 4, and the last two

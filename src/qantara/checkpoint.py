@@ -69,7 +69,10 @@ def save(
     optimizer: torch.optim.Optimizer | None = None,
     meta: dict | None = None,
     keep: int = 2,
+    keep_every: int = 0,
 ) -> Path:
+    """Write step `step` of a run atomically, point `latest` at it and prune older steps
+    beyond the last `keep`, except those at multiples of `keep_every` (learning curves)."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic.remove_stale(run_dir)  # what a writer killed earlier left behind
@@ -94,7 +97,13 @@ def save(
     shutil.rmtree(final, ignore_errors=True)
     atomic.commit(tmp, final)
     atomic.write_text(run_dir / "latest", name)
-    old = sorted(p for p in run_dir.glob("step_*") if p.is_dir() and p.name != name)
+    old = sorted(
+        p
+        for p in run_dir.glob("step_*")
+        if p.is_dir()
+        and p.name != name
+        and not (keep_every and p.name[5:].isdigit() and int(p.name[5:]) % keep_every == 0)
+    )
     for p in old[: -(keep - 1)] if keep > 1 else old:
         shutil.rmtree(p, ignore_errors=True)
     return final

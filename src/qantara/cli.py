@@ -66,12 +66,16 @@ def cmd_train(args) -> int:
     if resuming:
         # the checkpoint's config is the run's; values given here are checked against it
         base = Config.from_json(checkpoint.read_doc(args.out)["config"])
-        if args.preset is not None and args.preset != base.preset:
-            raise ConfigError(
-                f"--resume: {args.out} was trained with --preset {base.preset}, not {args.preset}"
-            )
+        for flag, given, saved in (
+            ("preset", args.preset, base.preset),
+            ("model", args.model, base.model),
+        ):
+            if given is not None and given != saved:
+                raise ConfigError(
+                    f"--resume: {args.out} was trained with --{flag} {saved}, not {given}"
+                )
     else:
-        base = preset(args.preset or "cpu")
+        base = preset(args.preset or "cpu", args.model or "qantara")
     if args.help:
         print(args.parser.format_help())
         print("config keys (defaults: the preset's, or the resumed run's):")
@@ -141,6 +145,12 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--data", help="the training dataset (HDF5)")
     t.add_argument("--out", help="the run directory (checkpoints, metrics.csv)")
     t.add_argument("--preset", choices=["cpu", "paper"], help="default: cpu (or the resumed run's)")
+    t.add_argument(
+        "--model",
+        choices=["qantara", "lewm", "gcbc"],
+        help="Qantara (default) or a baseline on the same encoder: lewm (LeWM's predictor, "
+        "CEM), gcbc (goal-conditioned BC); the preset is sized for each",
+    )
     t.add_argument("--config", help="a YAML or JSON file of config keys, applied before the flags")
     t.add_argument("--steps", type=int, help="= --train.steps")
     t.add_argument("--epochs", type=float, help="= --train.epochs (and --train.steps 0)")
@@ -155,12 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     t.set_defaults(fn=cmd_train, parser=t, takes_config_flags=True)
 
-    try:
-        from .eval.cli import add_commands
+    from .eval.cli import add_commands as add_eval_commands
+    from .report.cli import add_commands as add_report_commands
 
-        add_commands(sub)
-    except ImportError:
-        pass
+    add_eval_commands(sub)
+    add_report_commands(sub)
 
     argv = sys.argv[1:] if argv is None else argv
     args, rest = p.parse_known_args(argv)

@@ -51,6 +51,7 @@ class TrainConfig:
     epochs: float = 10.0  # passes over the clips, used when steps is 0
     log_every: int = 10  # steps between rows of metrics.csv
     ckpt_every: int = 500  # steps between checkpoints
+    keep_every: int = 0  # checkpoints at multiples of this are never pruned (0: keep the last 2)
     seed: int = 11  # seeds weights, batches and every noise draw
     # autocast of the forward (weights and optimiser stay fp32): auto = bf16 on CUDA, fp32
     # on CPUs, where bf16 follows the fp32 curve but was not shown faster
@@ -133,8 +134,13 @@ class Config:
     frameskip: int = 5  # env steps between frames; one action token holds this many actions
     raw_action_dim: int = 2  # the env's action size (set from the data)
     preset: str = "paper"  # the preset these values started from
+    # what is trained on the encoder: Qantara, or a baseline of the paper (lewm: LeWM's
+    # frame-causal predictor, planning with CEM; gcbc: goal-conditioned behaviour cloning)
+    model: Literal["qantara", "lewm", "gcbc"] = "qantara"
 
     def validate(self) -> Config:
+        if self.model not in ("qantara", "lewm", "gcbc"):
+            raise ConfigError(f"model must be 'qantara', 'lewm' or 'gcbc', got {self.model!r}")
         bad = [m for m in self.objective.modes if m not in EDGES]
         if bad or not self.objective.modes:
             raise ConfigError(
@@ -225,6 +231,7 @@ class Config:
         t, o = self.train, self.objective
         for name, v, ok, want in [
             ("train.steps", t.steps, t.steps >= 0, ">= 0"),
+            ("train.keep_every", t.keep_every, t.keep_every >= 0, ">= 0"),
             ("train.seed", t.seed, t.seed >= 0, ">= 0"),
             ("train.epochs", t.epochs, t.epochs > 0, "> 0"),
             ("train.lr", t.lr, t.lr > 0, "> 0"),
@@ -309,8 +316,11 @@ def _build(cls, d: dict, prefix: str = ""):
     return cls(**kw)
 
 
-def preset(name: str) -> Config:
-    """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores)."""
+def preset(name: str, model: str = "qantara") -> Config:
+    """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores), for Qantara
+    or one of its baselines (`lewm`, `gcbc`) on the same encoder and data."""
+    if model != "qantara":
+        return _baseline(preset(name), model)
     if name == "paper":
         return Config(preset="paper", objective=ObjectiveConfig(w_decoder=1.0)).validate()
     if name == "cpu":
@@ -339,6 +349,33 @@ def preset(name: str) -> Config:
         )
         return cfg.validate()
     raise ConfigError(f"unknown preset {name!r}; choose 'cpu' or 'paper'")
+
+
+def _baseline(cfg: Config, model: str) -> Config:
+    """A baseline on the preset's encoder, its predictor sized to a parameter count close
+    to Qantara's at that scale (paper ~15.3M against 15.25M, cpu ~1.6M against 1.54M)."""
+    paper = cfg.preset == "paper"
+    D, A = cfg.predictor.latent_dim, cfg.predictor.action_dim
+    if paper:
+        size = {"width": 192, "depth": 8, "heads": 16, "head_dim": 64, "mlp_dim": 2048}
+        size["head_hidden"] = 2048
+    else:
+        size = {"width": 128, "depth": 5, "heads": 4, "head_dim": 32, "mlp_dim": 512}
+        size["head_hidden"] = 512
+    cfg.model = model
+    if model == "lewm":
+        # SPEC: dropout 0.1, lr 5e-5 at paper scale; the cpu preset scales it as Qantara's
+        # cpu lr is scaled from the paper's (1e-3 / 3e-4)
+        cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, dropout=0.1, **size)
+        cfg.objective = dataclasses.replace(cfg.objective, w_state=1.0, w_action=0.0)
+        cfg.train.lr = 5e-5 if paper else 5e-5 * (1e-3 / 3e-4)
+    elif model == "gcbc":
+        cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, **size)
+        # no predicted latents to decode; SIGReg kept so the encoder is regularised alike
+        cfg.objective = dataclasses.replace(cfg.objective, w_state=0.0, w_decoder=0.0)
+    else:
+        raise ConfigError(f"unknown model {model!r}; choose 'qantara', 'lewm' or 'gcbc'")
+    return cfg.validate()
 
 
 def apply_plan(cfg: Config, plan: dict) -> Config:

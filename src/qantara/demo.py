@@ -1,7 +1,8 @@
 """`qantara demo`: the whole pipeline on Two-Room at CPU scale, end to end.
 
 collect -> train (cpu preset) -> evaluate CEM, BC and video-inverse from the
-one checkpoint -> print the table, save the curves, the bar chart and a GIF.
+one checkpoint -> print the table, save the curves, the bar chart, a GIF and the
+run's HTML report (decoded rollouts and the noise square included).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from .config import preset
 from .data.collect import collect
 from .eval.evaluate import evaluate, markdown_table, save_result
 from .eval.plots import plot_losses, plot_success
+from .report.page import build_report
 from .train.loop import train
 
 
@@ -52,7 +54,9 @@ def demo(
     res["minutes"] = (time.perf_counter() - t0) / 60
     save_result(out_dir / "eval.json", res)
     plot_success(res, out_dir / "success.png", "Two-Room, cpu preset (demo)")
+    index = build_report(run, [out_dir / "eval.json"], out_dir / "report", data)
     print(markdown_table(res))
     print(f"\nfigures: {out_dir}/losses.png, {out_dir}/success.png, {out_dir}/episodes.gif")
+    print(f"report: {index}")
     print(f"total {res['minutes']:.1f} min; results in {out_dir / 'eval.json'}")
     return json.loads((out_dir / "eval.json").read_text())

@@ -59,14 +59,21 @@ class ClipDataset(torch.utils.data.Dataset):
         frameskip: int = 5,
         max_memory_bytes: int = 3 * 2**30,
         normaliser: Normaliser | None = None,
+        goal_after: int = 0,
     ):
+        """goal_after > 0: each clip also holds `goal_pixels`, the frame that many rows
+        after the clip's second-to-last frame (the current frame of a BC context), in the
+        same episode (hindsight goals for goal-conditioned BC); clips without one are
+        left out."""
         self.path = Path(path)
         if num_frames < 2 or frameskip < 1:
             raise ConfigError(
                 f"need num_frames >= 2 and frameskip >= 1, got {num_frames}, {frameskip}"
             )
-        self.T, self.fs = num_frames, frameskip
+        self.T, self.fs, self.goal_after = num_frames, frameskip, goal_after
         self.span = (num_frames - 1) * frameskip + 1  # rows a clip touches
+        if goal_after:
+            self.span = max(self.span, (num_frames - 2) * frameskip + goal_after + 1)
         with open_dataset(self.path) as f:
             cols = validate(self.path, f)
             self.ep_len = cols["ep_len"][()].astype(np.int64)
@@ -99,7 +106,7 @@ class ClipDataset(torch.utils.data.Dataset):
                 f"{num_frames} frames every {frameskip}); the longest has {self.ep_len.max()}"
             )
         if rendered is not None:  # datasets that rendered only some rows: clips on those
-            frames = self.starts[:, None] + self.fs * np.arange(self.T)[None]
+            frames = self.frame_rows(self.starts)
             self.starts = self.starts[rendered[frames].all(1)]
             if len(self.starts) == 0:
                 raise DatasetError(
@@ -135,16 +142,25 @@ class ClipDataset(torch.utils.data.Dataset):
         out[order] = data[inv]
         return out.reshape(rows.shape + data.shape[1:])
 
+    def frame_rows(self, starts: np.ndarray) -> np.ndarray:
+        """(n, T) rows of the clip frames, (n, T+1) with the goal frame last."""
+        rows = starts[:, None] + self.fs * np.arange(self.T)[None]
+        if self.goal_after:
+            goal = starts + (self.T - 2) * self.fs + self.goal_after
+            rows = np.concatenate([rows, goal[:, None]], 1)
+        return rows
+
     def batch(self, index) -> dict[str, torch.Tensor]:
         """Vectorised gather of clips `index` (array of clip ids)."""
         s = self.starts[np.asarray(index)]
-        frame_rows = s[:, None] + self.fs * np.arange(self.T)[None]
         act_rows = s[:, None] + np.arange((self.T - 1) * self.fs)[None]
         action = self.action[act_rows].reshape(len(s), self.T - 1, self.fs * self.action_dim)
-        return {
-            "pixels": torch.from_numpy(self._pixel_rows(frame_rows)),
-            "action": torch.from_numpy(action),
-        }
+        pixels = self._pixel_rows(self.frame_rows(s))
+        frames = np.ascontiguousarray(pixels[:, : self.T])
+        out = {"pixels": torch.from_numpy(frames), "action": torch.from_numpy(action)}
+        if self.goal_after:
+            out["goal_pixels"] = torch.from_numpy(np.ascontiguousarray(pixels[:, self.T]))
+        return out
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         b = self.batch([i])

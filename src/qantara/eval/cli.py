@@ -32,7 +32,13 @@ def cmd_eval(args) -> int:
 
     t0 = time.perf_counter()
 
-    names = ["cem", "bc", "video_inverse"] if args.paradigm == "all" else [args.paradigm]
+    names = [args.paradigm]
+    if args.paradigm == "all":  # every paradigm the checkpoint's model serves
+        from .. import checkpoint
+        from ..model.world_model import MODEL_PARADIGMS
+
+        model = checkpoint.read_doc(args.checkpoint)["config"].get("model", "qantara")
+        names = list(MODEL_PARADIGMS.get(model, ()))
     plan = plan_from_flags(args.checkpoint, args.config_flags)
     seeds = tuple(range(args.seed, args.seed + args.eval_seeds))
     res = evaluate(
@@ -73,7 +79,12 @@ def add_commands(sub) -> None:
     )
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--data", required=True, help="dataset whose episodes give starts and goals")
-    e.add_argument("--paradigm", choices=["cem", "bc", "video_inverse", "all"], default="all")
+    e.add_argument(
+        "--paradigm",
+        choices=["cem", "bc", "video_inverse", "gcbc", "all"],
+        default="all",
+        help="all: every paradigm the checkpoint's model serves",
+    )
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--eval-seeds", type=int, default=1, help="seeds seed .. seed+n-1")

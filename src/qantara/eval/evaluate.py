@@ -11,8 +11,7 @@ import numpy as np
 
 from .. import atomic, checkpoint, envs
 from ..config import apply_plan
-from ..errors import ConfigError
-from ..infer.policy import PARADIGMS, Policy
+from ..infer.policy import Policy, paradigm_class
 from ..provenance import provenance
 from .protocol import load_eval_data, measure_latency, run_episodes
 
@@ -49,10 +48,9 @@ def evaluate(
         "config": cfg.to_json(),  # the checkpoint's, with the plan as evaluated
         "paradigms": {},
     }
-    for name in paradigms:
-        if name not in PARADIGMS:
-            raise ConfigError(f"unknown paradigm {name!r}; choose from {sorted(PARADIGMS)}")
-    gif_frames = {}
+    for name in paradigms:  # e.g. bc on a LeWM checkpoint fails here, naming what it serves
+        paradigm_class(cfg.model, name)
+    gif_frames, gif_solved = {}, {}
     for name in paradigms:
         t_start = time.perf_counter()
         per_seed, per_seed_unsolved, started, ms, records = [], [], [], [], []
@@ -93,6 +91,7 @@ def evaluate(
             out["episodes_skipped_short"] = data["starts"].skipped_episodes
             if r["frames"]:
                 gif_frames[name] = r["frames"]
+                gif_solved[name] = [int(x) for x in r["first_success"][: len(r["frames"])]]
             if latency_episodes and seed == seeds[0]:
                 n = latency_episodes + 1
                 lat_data = load_eval_data(data_path, starts_seed=seed, episodes=n)
@@ -122,7 +121,7 @@ def evaluate(
             p["cem"]["latency_ms_per_step"] / p["bc"]["latency_ms_per_step"]
         )
     if gif and gif_frames:
-        write_gif(gif, gif_frames)
+        write_gif(gif, gif_frames, gif_solved)
         out["gif"] = gif
     return out
 
@@ -145,21 +144,45 @@ def episode_records(seed: int, starts, r: dict) -> list[dict]:
 
 
 def write_gif(
-    path: str | os.PathLike, frames_by_paradigm: dict[str, list[list[np.ndarray]]], scale: int = 3
+    path: str | os.PathLike,
+    frames_by_paradigm: dict[str, list[list[np.ndarray]]],
+    solved_at: dict[str, list[int]] | None = None,
+    scale: int = 3,
 ) -> None:
-    """Rows = paradigms (labelled), columns = recorded episodes; each tile is observation | goal."""
+    """Rows = paradigms (labelled), columns = recorded episodes; each tile is observation |
+    goal, framed green from the step the episode is solved (`solved_at`: the first solved
+    step, 0 if it started solved, -1 if never), red at the end if it never is."""
     import imageio.v2 as imageio
     from PIL import Image, ImageDraw
 
     names = list(frames_by_paradigm)
+    solved_at = solved_at or {}
     # an episode that is over (solved) holds its last frame
     T = max(len(ep) for eps in frames_by_paradigm.values() for ep in eps)
     video = []
     for t in range(T):
         rows = []
         for n in names:
-            row = np.concatenate([ep[min(t, len(ep) - 1)] for ep in frames_by_paradigm[n]], 1)
-            row = row.repeat(scale, 0).repeat(scale, 1)
+            tiles = []
+            for i, ep in enumerate(frames_by_paradigm[n]):
+                tile = ep[min(t, len(ep) - 1)].repeat(scale, 0).repeat(scale, 1)
+                first = (solved_at.get(n) or [-1] * (i + 1))[i]
+                if 0 <= first <= t:
+                    colour, text = (40, 170, 60), f"solved at step {first}"
+                elif first < 0 and t == T - 1:
+                    colour, text = (210, 40, 40), "not solved"
+                else:
+                    colour, text = (200, 200, 200), ""
+                img = Image.fromarray(np.pad(tile, ((4, 4), (4, 4), (0, 0))))
+                draw = ImageDraw.Draw(img)
+                draw.rectangle([0, 0, img.width - 1, img.height - 1], outline=colour, width=4)
+                ink = {"fill": (255, 255, 255), "stroke_width": 1, "stroke_fill": (0, 0, 0)}
+                draw.text((8, 6), "observation", **ink)
+                draw.text((img.width // 2 + 4, 6), "goal", **ink)
+                if text:
+                    draw.text((8, img.height - 18), text, **{**ink, "fill": colour})
+                tiles.append(np.asarray(img))
+            row = np.concatenate(tiles, 1)
             label = Image.new("RGB", (110, row.shape[0]), (255, 255, 255))
             ImageDraw.Draw(label).text((4, 4), f"{n}\nstep {t}", fill=(0, 0, 0))
             rows.append(np.concatenate([np.asarray(label), row], axis=1))

@@ -22,13 +22,18 @@ def plot_losses(
     if not rows:
         raise DatasetError(f"{metrics_csv}: no rows to plot")
     step = [int(r["step"]) for r in rows]
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
-    for ax, key, label in zip(
-        axes,
-        ["loss", "loss_z", "loss_a", "sigreg"],
-        ["total", "state (bridge) L_z", "action (flow) L_a", "SIGReg"],
-    ):
-        ax.plot(step, [float(r[key]) for r in rows], lw=1)
+    panels = [
+        ("loss", "total"),
+        ("loss_z", "state (bridge) L_z"),
+        ("loss_a", "action (flow) L_a"),
+        ("sigreg", "SIGReg"),
+    ]
+    if any(r.get("decoder") for r in rows):  # runs with the visualisation decoder
+        panels.append(("decoder", "decoder MSE (detached)"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
+    for ax, (key, label) in zip(axes, panels):
+        pts = [(s, float(r[key])) for s, r in zip(step, rows) if r.get(key)]
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=1)
         ax.set_title(label)
         ax.set_xlabel("step")
         ax.set_yscale("log")

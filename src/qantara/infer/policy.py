@@ -19,8 +19,9 @@ import torch
 
 from ..config import Config, PlanConfig
 from ..errors import ConfigError
+from ..model.baselines import lewm_rollout
 from ..model.predictor import index_cache
-from ..model.world_model import WorldModel
+from ..model.world_model import MODEL_PARADIGMS, WorldModel
 from ..normaliser import Normaliser
 from .cem import cem
 from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_actions
@@ -130,20 +131,9 @@ class CEMPlanning(Paradigm):
                 src = None
                 if src_all is not None:
                     src = src_all[e0:e1].reshape(-1, H, D).transpose(0, 1)
-                z_h = rollout(
-                    pred,
-                    z[idx],
-                    a[idx],
-                    cand[e0:e1].reshape(-1, H, A),
-                    K,
-                    self.gamma,
-                    p.history,
-                    cached=self.cached,
-                    cache=cache and index_cache(cache, idx),
-                    xi=xi,
-                    bridge=self.bridge,
-                    source=src,
-                )
+                rows_cache = cache and index_cache(cache, idx)
+                cands = cand[e0:e1].reshape(-1, H, A)
+                z_h = self.terminal(z[idx], a[idx], cands, rows_cache, xi, src)
                 out.append((z_h - z_goal[idx]).pow(2).sum(-1).view(e1 - e0, N))
             return torch.cat(out)
 
@@ -151,6 +141,34 @@ class CEMPlanning(Paradigm):
             cost, E, H, A, N, p.elites, p.iterations, p.init_std, g, device=z.device, sample=sample
         )
         return mean
+
+    def terminal(self, z, a, actions, cache, xi, source) -> torch.Tensor:
+        """z_H (R, D) of candidate action tokens (R, H, A) from the windows (z, a)."""
+        p = self.plan
+        return rollout(
+            self.predictor,
+            z,
+            a,
+            actions,
+            p.state_steps,
+            self.gamma,
+            p.history,
+            cached=self.cached,
+            cache=cache,
+            xi=xi,
+            bridge=self.bridge,
+            source=source,
+        )
+
+
+class LeWMPlanning(CEMPlanning):
+    """CEM through LeWM's own rollout: one predictor call per horizon step, no K steps,
+    no noise, no cache (its predictor reads the whole window each call)."""
+
+    cache_pays = False
+
+    def terminal(self, z, a, actions, cache, xi, source) -> torch.Tensor:
+        return lewm_rollout(self.predictor, z, a, actions, self.plan.history)
 
 
 class GoalBlind(Paradigm):
@@ -198,6 +216,18 @@ class VideoInverse(GoalBlind):
         return acts[:, None]
 
 
+class GoalConditionedBC(GoalBlind):
+    """The GCBC baseline: BC's context plus the goal latent, one regressed action token."""
+
+    name = "gcbc"
+    needs_goal = True
+
+    def _tokens(self, z, a, z_goal, g, rows):
+        dt = next(self.predictor.parameters()).dtype
+        act = self.predictor(z[rows].to(dt), a[rows].to(dt), z_goal[rows].to(dt))
+        return act.float()[:, None]
+
+
 def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> torch.dtype:
     """The predictor's inference precision. 'auto' = bf16 where matmuls run natively
     in bf16: CUDA, and CPUs with AMX tiles for paradigms with `large_calls` (one-row
@@ -222,12 +252,26 @@ def predictor_in(model: WorldModel, dtype: torch.dtype):
 
 
 PARADIGMS: dict[str, type[Paradigm]] = {
-    p.name: p for p in (CEMPlanning, BehaviourCloning, VideoInverse)
+    p.name: p for p in (CEMPlanning, BehaviourCloning, VideoInverse, GoalConditionedBC)
 }
+# a baseline's own implementation of a paradigm
+MODEL_OVERRIDES: dict[tuple[str, str], type[Paradigm]] = {("lewm", "cem"): LeWMPlanning}
+
+
+def paradigm_class(model: str, paradigm: str) -> type[Paradigm]:
+    """The paradigm `paradigm` for a checkpoint of `model`, or a ConfigError saying which
+    paradigms that checkpoint serves (e.g. `bc` on a LeWM checkpoint)."""
+    served = MODEL_PARADIGMS.get(model, ())
+    if paradigm not in served:
+        known = "" if paradigm in PARADIGMS else f"unknown paradigm {paradigm!r}; "
+        raise ConfigError(
+            f"{known}a {model} checkpoint serves {', '.join(served)}, not {paradigm!r}"
+        )
+    return MODEL_OVERRIDES.get((model, paradigm), PARADIGMS[paradigm])
 
 
 class Policy:
-    """Batched goal-conditioned (cem) or goal-blind (bc, video_inverse) control."""
+    """Batched goal-conditioned (cem, gcbc) or goal-blind (bc, video_inverse) control."""
 
     def __init__(
         self,
@@ -241,12 +285,10 @@ class Policy:
         cached: bool = True,
         plan: PlanConfig | None = None,
     ):
-        if paradigm not in PARADIGMS:
-            raise ConfigError(f"unknown paradigm {paradigm!r}; choose from {sorted(PARADIGMS)}")
+        kind = paradigm_class(cfg.model, paradigm)
         self.model = model.to(device).eval()
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = (plan or cfg.plan).resolved(None)  # a loaded checkpoint's plan is resolved already
-        kind = PARADIGMS[paradigm]
         self.dtype = inference_dtype(plan.precision, device, kind.large_calls)
         self.paradigm = kind(
             self.model, plan, cached and kind.cache_pays, predictor_in(self.model, self.dtype)

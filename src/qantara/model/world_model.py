@@ -1,6 +1,9 @@
 """The Qantara world model: encoder E_phi, predictor f_theta, optional decoder.
 
-It knows tokens and latents, nothing about environments.
+`cfg.model` picks what sits on the encoder: Qantara's bridge-flow predictor, or one of
+the paper's baselines (LeWM's predictor, goal-conditioned BC), so that every model is
+trained, checkpointed and evaluated by the same code. It knows tokens and latents,
+nothing about environments.
 """
 
 from __future__ import annotations
@@ -9,8 +12,17 @@ import torch
 from torch import nn
 
 from ..config import Config
+from ..errors import ConfigError
+from .baselines import GCBCPolicy, LeWMPredictor
 from .encoder import Decoder, Encoder
 from .predictor import Predictor
+
+# the inference paradigms each model serves (infer/policy.py)
+MODEL_PARADIGMS = {
+    "qantara": ("cem", "bc", "video_inverse"),
+    "lewm": ("cem",),
+    "gcbc": ("gcbc",),
+}
 
 
 class WorldModel(nn.Module):
@@ -18,7 +30,14 @@ class WorldModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.encoder = Encoder(cfg.encoder)
-        self.predictor = Predictor(cfg.predictor)
+        if cfg.model == "qantara":
+            self.predictor = Predictor(cfg.predictor)
+        elif cfg.model == "lewm":
+            self.predictor = LeWMPredictor(cfg.predictor, cfg.num_frames - 1)
+        elif cfg.model == "gcbc":
+            self.predictor = GCBCPolicy(cfg.predictor, cfg.plan.history)
+        else:
+            raise ConfigError(f"model must be one of {sorted(MODEL_PARADIGMS)}, got {cfg.model!r}")
         self.decoder = (
             Decoder(cfg.encoder.latent_dim, cfg.encoder.image_size, cfg.decoder)
             if cfg.objective.w_decoder > 0

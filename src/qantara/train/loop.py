@@ -47,6 +47,10 @@ def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: 
     )
 
 
+# loss: what is minimised (the decoder's term included; it reaches only the decoder)
+METRICS_COLUMNS = ("step", "loss", "loss_z", "loss_a", "sigreg", "decoder", "lr", "seconds")
+
+
 def _truncate_metrics(path: Path, step: int) -> None:
     """Keep the logged rows up to the resumed step, so a resumed run logs no row twice."""
     if not path.exists():
@@ -99,7 +103,11 @@ def train(
     if device == "cuda" and world > 1:
         torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", rank)))
     tc = cfg.train
-    ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip)
+    # goal-conditioned BC relabels each clip with the frame 25 steps after its current one
+    from ..data.stats import GOAL_OFFSET  # (the data layer's; it imports the envs)
+
+    goal_after = GOAL_OFFSET if cfg.model == "gcbc" else 0
+    ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip, goal_after=goal_after)
     cfg.with_action_dim(ds.action_dim).validate()
     if ds.skipped_episodes and rank == 0:
         print(
@@ -155,10 +163,14 @@ def train(
         if start == 0 and metrics_path.exists():
             metrics_path.unlink()
         _truncate_metrics(metrics_path, start)
+        columns = METRICS_COLUMNS
+        if not new_file:  # a resumed run keeps its file's columns (older runs had fewer)
+            with open(metrics_path, newline="") as f:
+                columns = tuple(next(csv.reader(f), METRICS_COLUMNS))
         fcsv = open(metrics_path, "a", newline="")
         writer = csv.writer(fcsv)
         if new_file:
-            writer.writerow(["step", "loss", "loss_z", "loss_a", "sigreg", "lr", "seconds"])
+            writer.writerow(columns)
         try:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -221,28 +233,15 @@ def train(
             last = {k: float(v.detach()) for k, v in terms.items()}
             if rank == 0 and (done % tc.log_every == 0 or done == end):
                 el = time.perf_counter() - t0
-                writer.writerow(
-                    [
-                        done,
-                        last["loss"],
-                        last["loss_z"],
-                        last["loss_a"],
-                        last["sigreg"],
-                        lr,
-                        round(el, 2),
-                    ]
-                )
+                row = {**last, "step": done, "lr": lr, "seconds": round(el, 2)}
+                writer.writerow([row.get(c, "") for c in columns])
                 fcsv.flush()
                 if tb is not None:
                     for k, v in last.items():
                         tb.add_scalar(f"train/{k}", v, done)
                     tb.add_scalar("train/lr", lr, done)
-                bar.set_postfix(
-                    loss=f"{last['loss']:.3f}",
-                    z=f"{last['loss_z']:.3f}",
-                    a=f"{last['loss_a']:.3f}",
-                    sig=f"{last['sigreg']:.2f}",
-                )
+                shown = {"loss": "loss", "z": "loss_z", "a": "loss_a", "sig": "sigreg"}
+                bar.set_postfix({k: f"{last[t]:.3f}" for k, t in shown.items() if t in last})
             if rank == 0 and (done % tc.ckpt_every == 0 or done == end):
                 checkpoint.save(
                     out_dir,
@@ -251,6 +250,7 @@ def train(
                     ds.normaliser,
                     done,
                     opt,
+                    keep_every=tc.keep_every,
                     meta={
                         "data": str(data_path),
                         "total_steps": total,

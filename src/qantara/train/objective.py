@@ -126,7 +126,12 @@ def compute_losses(
     while hasattr(module, "module"):  # DDP(_EncodeWrapper(WorldModel))
         module = module.module
     ocfg = cfg.objective
-    z = model(batch["pixels"]) if model is not module else module.encode(batch["pixels"])
+    pixels = batch["pixels"]
+    if cfg.model == "gcbc":  # the goal frame is encoded in the same (single, DDP) call
+        pixels = torch.cat([pixels, batch["goal_pixels"][:, None]], 1)
+    z = model(pixels) if model is not module else module.encode(pixels)
+    if cfg.model != "qantara":
+        return baseline_losses(module, z, batch, cfg, g, world)
     out = predictor_loss(
         module.predictor,
         z,
@@ -151,4 +156,39 @@ def compute_losses(
             loss = loss + ocfg.w_decoder * dec
             terms["decoder"] = dec
     terms["loss"] = loss
+    return terms
+
+
+def baseline_losses(module, z, batch, cfg: Config, g, world: int) -> dict:
+    """The baselines' terms on the same encoder, with the same SIGReg.
+
+    lewm: teacher-forced MSE of the prediction of z_{t+1} from z_<=t and a_<=t (loss_z);
+    gcbc: MSE of the action token after the context's last frame, from the context and
+    the goal latent 25 steps later (loss_a). Both are means over examples, so data
+    parallelism averages them like the global batch (equal local batches).
+    """
+    ocfg, pred = cfg.objective, module.predictor
+    if cfg.model == "gcbc":
+        z, z_goal = z[:, :-1], z[:, -1]
+    z_all = z
+    if world > 1:
+        z_all = torch.cat(all_gather_with_grad(z.contiguous()), 0)
+    sig = sigreg_loss(z_all, ocfg, g)
+    terms = {"sigreg": sig}
+    if cfg.model == "lewm":
+        z_hat = pred(z[:, :-1], batch["action"])
+        terms["loss_z"] = (z_hat.float() - z[:, 1:].float()).pow(2).mean()
+        loss = ocfg.w_state * terms["loss_z"]
+        if module.decoder is not None:
+            dec = decoder_loss(module.decoder, z_hat, batch["pixels"][:, 1:], cfg.decoder.frames)
+            loss = loss + ocfg.w_decoder * dec
+            terms["decoder"] = dec
+    elif cfg.model == "gcbc":
+        h = z.shape[1] - 1  # context: every frame but the last; target: the action after it
+        a_hat = pred(z[:, :h], batch["action"][:, : h - 1], z_goal)
+        terms["loss_a"] = (a_hat.float() - batch["action"][:, h - 1].float()).pow(2).mean()
+        loss = ocfg.w_action * terms["loss_a"]
+    else:
+        raise ValueError(f"unknown model {cfg.model!r}")
+    terms["loss"] = loss + ocfg.w_sigreg * sig
     return terms

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# One cell of the cpu-scale suite (issue 14): ENV's datasets when missing (training set:
+# collector seed 1; evaluation starts and goals: seed 777, Reacher's from the random-action
+# collector as LeWM evaluates it), one training run with SEED, the evaluation of all three
+# paradigms (50 episodes x 3 eval seeds) and the shipped weights checkpoints/ENV-cpu-sSEED.
+#
+#   bash benchmarks/suite_run.sh ENV SEED [STEPS] [MODEL]   # ENV: tworoom pusht cube reacher
+#                                                           # MODEL: qantara (default) lewm gcbc
+#
+# Safe to run again: collection is skipped when the file exists, training resumes from the
+# run's last checkpoint, evaluation overwrites its JSON atomically.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ENV=$1
+SEED=$2
+STEPS=${3:-5000}
+MODEL=${4:-qantara}
+NAME=$ENV-cpu-s$SEED
+[ "$MODEL" = qantara ] || NAME=$ENV-$MODEL-cpu-s$SEED
+Q=.venv/bin/qantara
+D=${DATA:-data}
+R=${RESULTS:-results}
+RUNS=${RUNS:-runs}
+C=${CHECKPOINTS:-checkpoints}
+TRAIN_EPISODES=${TRAIN_EPISODES:-1000}
+EVAL_EPISODES=${EVAL_EPISODES:-300}
+EPISODES=${EPISODES:-50}
+SEEDS=${SEEDS:-3}
+EVAL_POLICY=()
+[ "$ENV" = reacher ] && EVAL_POLICY=(--policy random)
+mkdir -p "$D" "$R/suite" "$RUNS"
+[ -f "$D/$ENV-cpu.h5" ] || $Q collect "$ENV" --episodes "$TRAIN_EPISODES" --out "$D/$ENV-cpu.h5" \
+  --seed 1 --results "$R/suite/$ENV-collect-train.json"
+[ -f "$D/$ENV-eval.h5" ] || $Q collect "$ENV" --episodes "$EVAL_EPISODES" --out "$D/$ENV-eval.h5" \
+  --seed 777 "${EVAL_POLICY[@]}" --results "$R/suite/$ENV-collect-eval.json"
+
+RUN=$RUNS/$NAME
+CKPT=$C/$NAME
+$Q train --data "$D/$ENV-cpu.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
+  --train.keep_every 1000 --resume > "$RUN.summary.json"
+mkdir -p "$CKPT"
+cp "$RUN/$(printf 'step_%07d' "$STEPS")"/{model.safetensors,config.json} "$CKPT/"
+cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
+$Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \
+  --seed 0 --eval-seeds "$SEEDS" --latency-episodes 5 --out "$R/suite/$NAME.json" \
+  --gif "$R/suite/$NAME.gif"

@@ -1,0 +1,145 @@
+"""The paper's baselines on Qantara's encoder: LeWM's predictor and goal-conditioned BC.
+
+LeWM (SPEC section 2): one token per frame, learned absolute positions, frame-causal
+attention, AdaLN-zero modulation from an embedding of the frame's action, dropout; the
+output at frame t predicts z_{t+1}, trained teacher-forced with MSE. It plans with CEM
+through its own rollout, one call per horizon step.
+
+GCBC: the same context as Qantara's BC (the current latent, the two before it and the
+executed action tokens between them) plus the latent of a goal frame 25 steps after the
+current one (hindsight relabelling); a small transformer reads them and regresses the
+next action token.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .layers import mlp_bn_head, rms_norm
+from .predictor import PredictorConfig
+
+
+class CausalSelfAttention(nn.Module):
+    def __init__(self, cfg: PredictorConfig):
+        super().__init__()
+        self.h, self.dh = cfg.heads, cfg.head_dim
+        self.qkv = nn.Linear(cfg.width, 3 * cfg.heads * cfg.head_dim)
+        self.out = nn.Linear(cfg.heads * cfg.head_dim, cfg.width)
+        self.dropout = cfg.dropout
+
+    def forward(self, x: torch.Tensor, causal: bool) -> torch.Tensor:
+        B, N, _ = x.shape
+        q, k, v = self.qkv(x).view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4).unbind(0)
+        p = self.dropout if self.training else 0.0
+        o = F.scaled_dot_product_attention(q, k, v, dropout_p=p, is_causal=causal)
+        return self.out(o.transpose(1, 2).reshape(B, N, -1))
+
+
+class ConditionedBlock(nn.Module):
+    """Pre-norm transformer block with AdaLN-zero modulation from a per-token condition."""
+
+    def __init__(self, cfg: PredictorConfig):
+        super().__init__()
+        self.attn = CausalSelfAttention(cfg)
+        self.mlp = nn.Sequential(
+            nn.Linear(cfg.width, cfg.mlp_dim),
+            nn.GELU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.mlp_dim, cfg.width),
+            nn.Dropout(cfg.dropout),
+        )
+        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, 6 * cfg.width))
+        nn.init.zeros_(self.ada[1].weight)
+        nn.init.zeros_(self.ada[1].bias)
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, causal: bool) -> torch.Tensor:
+        sh1, sc1, g1, sh2, sc2, g2 = self.ada(cond).chunk(6, dim=-1)
+        x = x + g1 * self.attn(rms_norm(x) * (1 + sc1) + sh1, causal)
+        return x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
+
+
+class LeWMPredictor(nn.Module):
+    """(z_0..z_{n-1}, a_0..a_{n-1}) -> predictions of z_1..z_n, frame-causal."""
+
+    def __init__(self, cfg: PredictorConfig, max_frames: int):
+        super().__init__()
+        self.cfg, W = cfg, cfg.width
+        self.z_in = nn.Linear(cfg.latent_dim, W)
+        self.pos = nn.Parameter(torch.randn(1, max_frames, W) * 0.02)
+        self.action_emb = nn.Sequential(nn.Linear(cfg.action_dim, W), nn.SiLU(), nn.Linear(W, W))
+        self.blocks = nn.ModuleList(ConditionedBlock(cfg) for _ in range(cfg.depth))
+        self.head = mlp_bn_head(W, cfg.head_hidden, cfg.latent_dim, zero_last=False)
+
+    def forward(self, z: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """z (B, n, D) clean latents, actions (B, n, A) (a_t follows z_t) -> (B, n, D)."""
+        n = z.shape[1]
+        if n > self.pos.shape[1]:
+            raise ValueError(f"LeWM predictor takes at most {self.pos.shape[1]} frames, got {n}")
+        x = self.z_in(z) + self.pos[:, :n]
+        cond = self.action_emb(actions)
+        for blk in self.blocks:
+            x = blk(x, cond, causal=True)
+        return self.head(rms_norm(x))
+
+
+def lewm_rollout(
+    predictor: LeWMPredictor,
+    z_hist: torch.Tensor,
+    a_hist: torch.Tensor,
+    actions: torch.Tensor,
+    history: int,
+) -> torch.Tensor:
+    """LeWM's CEM rollout: one predictor call per action token, predictions fed back.
+
+    z_hist (R, h, D) clean latents, a_hist (R, h-1, A) the actions between them, actions
+    (R, H, A) the candidates. At most `history` latents are kept. Returns z_H (R, D).
+    """
+    z, a = z_hist, a_hist
+    for i in range(actions.shape[1]):
+        a_win = torch.cat([a, actions[:, i : i + 1]], 1)
+        z_next = predictor(z, a_win)[:, -1]
+        z = torch.cat([z, z_next[:, None]], 1)[:, -history:]
+        a = a_win[:, -(history - 1) :] if history > 1 else a_win[:, :0]
+    return z[:, -1]
+
+
+class GCBCPolicy(nn.Module):
+    """Context latents, the actions between them and a goal latent -> the next action token.
+
+    Tokens: each context latent (position counted back from the current frame), each
+    executed action token between them, the goal and a query token whose output is read;
+    attention is over all of them (everything is observed)."""
+
+    def __init__(self, cfg: PredictorConfig, max_context: int):
+        super().__init__()
+        self.cfg, W = cfg, cfg.width
+        self.z_in = nn.Linear(cfg.latent_dim, W)
+        self.a_in = nn.Linear(cfg.action_dim, W)
+        self.goal_in = nn.Linear(cfg.latent_dim, W)
+        self.z_pos = nn.Parameter(torch.randn(max_context, W) * 0.02)
+        self.a_pos = nn.Parameter(torch.randn(max(max_context - 1, 1), W) * 0.02)
+        self.query = nn.Parameter(torch.randn(W) * 0.02)
+        self.cond = nn.Parameter(torch.zeros(W))  # AdaLN input: one learned condition
+        self.blocks = nn.ModuleList(ConditionedBlock(cfg) for _ in range(cfg.depth))
+        self.head = nn.Sequential(
+            nn.Linear(W, cfg.head_hidden), nn.GELU(), nn.Linear(cfg.head_hidden, cfg.action_dim)
+        )
+
+    def forward(self, z: torch.Tensor, a: torch.Tensor, z_goal: torch.Tensor) -> torch.Tensor:
+        """z (B, h, D) context latents (the last is the current frame), a (B, h-1, A) the
+        actions between them, z_goal (B, D) -> the next action token (B, A)."""
+        B, h, _ = z.shape
+        if h > self.z_pos.shape[0]:
+            raise ValueError(f"GCBC takes at most {self.z_pos.shape[0]} context latents, got {h}")
+        back = torch.arange(h - 1, -1, -1, device=z.device)  # 0 = the current frame
+        parts = [self.z_in(z) + self.z_pos[back]]
+        if h > 1:
+            parts.append(self.a_in(a) + self.a_pos[back[1:]])
+        parts += [self.goal_in(z_goal)[:, None], self.query.expand(B, 1, -1)]
+        x = torch.cat(parts, 1)
+        cond = self.cond.expand_as(x)
+        for blk in self.blocks:
+            x = blk(x, cond, causal=False)
+        return self.head(rms_norm(x[:, -1]))
