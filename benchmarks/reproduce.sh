@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 1.5 hours in all; each step can be run on its own. Safe to run again: every
+# About 3 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -21,31 +21,32 @@ if [ "${QUICK:-0}" = 1 ]; then
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
   DEMO="--episodes 40 --steps 10 --eval-episodes 2"
 else
-  TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=3000 EPISODES=50 SEEDS=3 LATENCY=5
+  TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
   REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO=""
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
-RUN=$RUNS/tworoom-cpu-s11
 CKPT=$C/tworoom-cpu-s11
-mkdir -p "$D" "$R" "$RUNS" "$CKPT"
+mkdir -p "$D" "$R" "$RUNS"
 
-# datasets (Two-Room: the training set, a held-out set for evaluation starts)
-$Q collect tworoom --episodes $TRAIN_EPISODES --out "$D/tworoom-cpu.h5" --seed 1
-$Q collect tworoom --episodes $EVAL_EPISODES --out "$D/tworoom-eval.h5" --seed 777
+# the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
+# evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
+# 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
+# Done so far: tworoom 11, reacher 11 (about 40 minutes each here).
+export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
+  EPISODES SEEDS
+for cell in "tworoom 11" "reacher 11"; do
+  # shellcheck disable=SC2086
+  bash benchmarks/suite_run.sh $cell $STEPS
+done
+$P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json"
+for env in tworoom reacher; do
+  $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
+    --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot
+  $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"
+done
 
-# the cpu-preset TwoRoom-v1 run (3000 steps of batch 64, about 25 minutes), its curves and
-# the shipped weights (checkpoints/tworoom-cpu-s11: model.safetensors + config.json)
-$Q train --data "$D/tworoom-cpu.h5" --preset cpu --steps $STEPS --out "$RUN" --seed 11
-$P -c "from qantara.eval.plots import plot_losses; plot_losses('$RUN/metrics.csv', '$R/tworoom-cpu-losses.png', 'Qantara cpu preset, TwoRoom-v1, seed 11')"
-cp "$RUN/metrics.csv" "$R/tworoom-cpu-metrics.csv"
-cp "$RUN/$(printf 'step_%07d' $STEPS)"/{model.safetensors,config.json} "$CKPT/"
-
-# evaluation: 50 episodes x 3 eval seeds, starts and goals from the held-out set
-$Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
-  --episodes $EPISODES --seed 0 --eval-seeds $SEEDS --latency-episodes $LATENCY \
-  --out "$R/tworoom-cpu.json" --gif "$R/tworoom-cpu.gif"
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
   --episodes $EPISODES --seed 0 --latency-episodes $LATENCY --full-recompute \
@@ -61,7 +62,7 @@ $P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_
 $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
   --out "$R/rows-per-call.json"
 $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
-$P benchmarks/train_throughput.py --repeats $REPEATS_SHORT --out "$R/train-throughput.json"
+$P benchmarks/train_throughput.py --baseline 86e8a84 --repeats $REPEATS --out "$R/train-throughput.json"
 $P benchmarks/bf16_training.py --data "$D/tworoom-cpu.h5" --steps $((STEPS < 300 ? 30 : 300)) \
   --out "$R/bf16-training.json" --plot "$R/bf16-training.png"
 

@@ -98,7 +98,9 @@ def _fmt(r) -> str:
     if r is None:
         return "not run"
     n = len(r["per_seed"])
-    return f"{r['success_rate']:.1f} +- {r['success_rate_std']:.1f} ({n} seed{'s' * (n > 1)})"
+    if n == 1:  # no spread over training seeds to show yet
+        return f"{r['success_rate']:.1f} (1 seed)"
+    return f"{r['success_rate']:.1f} +- {r['success_rate_std']:.1f} ({n} seeds)"
 
 
 def markdown(envs: dict) -> str:

@@ -196,6 +196,30 @@ def encoder_candidates(repeats: int) -> list[dict]:
     return rows
 
 
+def decoder_candidates(repeats: int) -> list[dict]:
+    """The visualisation decoder's forward + backward on 32 latents at 64 px: SPEC's
+    (bilinear upsampling) against the transposed-conv mirror of the cpu encoder."""
+    from qantara.model.encoder import Decoder, DecoderConfig
+
+    z = torch.randn(32, 64)
+    cands = {
+        "upsample 128-64-32-16-16-16 (SPEC, the paper preset)": DecoderConfig(),
+        "transpose 128-64-32 (the cpu preset)": DecoderConfig("transpose", (128, 64, 32)),
+    }
+    rows = []
+    for name, cfg in cands.items():
+        dec = Decoder(64, 64, cfg)
+        rows.append(
+            {
+                "decoder": name,
+                "parameters": sum(p.numel() for p in dec.parameters()),
+                "fwd_bwd_ms_32_frames": 1000
+                * median_seconds(lambda dec=dec: dec(z).square().mean().backward(), repeats),
+            }
+        )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
@@ -228,6 +252,15 @@ def main() -> None:
             for x, y in zip(b["paper_predictor"], a["paper_predictor"])
         }
     doc["encoder_candidates_cpu"] = encoder_candidates(args.repeats)
+    doc["decoder_candidates_cpu"] = decoder_candidates(args.repeats)
+    from qantara.config import preset
+    from qantara.model.world_model import WorldModel
+
+    doc["parameters"] = {  # Qantara and the baselines on the same encoder, per preset
+        f"{scale}/{model}": WorldModel(preset(scale, model).with_action_dim(2)).num_parameters()
+        for scale in ("cpu", "paper")
+        for model in ("qantara", "lewm", "gcbc")
+    }
     write_result(args.out, doc)
 
 

@@ -115,6 +115,9 @@ def test_baselines_train_load_act_and_refuse_other_paradigms(
     policy = Policy(loaded, lcfg, norm, serves[0], -np.ones(2), np.ones(2))
     act = policy.act(obs, goal=obs)
     assert act.shape == (2, 2) and np.isfinite(act).all()
+    lcfg.plan.precision = "bf16"  # what plan.precision auto picks on CUDA and AMX CPUs
+    bf16 = Policy(loaded, lcfg, norm, serves[0], -np.ones(2), np.ones(2))
+    assert np.isfinite(bf16.act(obs, goal=obs)).all()
     # eval --paradigm all runs what the checkpoint serves
     out = tmp_path / f"{model}.json"
     rc = cli(

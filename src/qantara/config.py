@@ -57,9 +57,10 @@ class TrainConfig:
     # on CPUs, where bf16 follows the fp32 curve but was not shown faster
     # (results/bf16-training.json)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
-    # the predictor's attention in training: explicit scores (autograd backward), 12% faster
-    # than the library's fused kernel on a CPU at 8 tokens a row, or the fused kernel
-    attention_kernel: Literal["explicit", "fused"] = "explicit"
+    # the predictor's attention in training: the library's fused kernel (flash attention on
+    # CUDA; on a CPU the faster at the paper preset in fp32, 4.5 against 6.1 s), or explicit
+    # scores with autograd's backward (the cpu preset's: faster at its size, and in bf16)
+    attention_kernel: Literal["explicit", "fused"] = "fused"
 
 
 # Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
@@ -344,7 +345,9 @@ def preset(name: str, model: str = "qantara") -> Config:
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
             ),
             objective=ObjectiveConfig(sigreg_projections=256, w_decoder=1.0),
-            train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
+            train=TrainConfig(
+                batch_size=64, lr=1e-3, ckpt_every=250, log_every=10, attention_kernel="explicit"
+            ),
             plan=PlanConfig(state_steps=2),
         )
         return cfg.validate()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .config import preset
 from .data.collect import collect
+from .errors import ResumeConfigMismatch
 from .eval.evaluate import evaluate, markdown_table, save_result
 from .eval.plots import plot_losses, plot_success
 from .report.page import build_report
@@ -39,7 +40,13 @@ def demo(
     cfg.train.steps, cfg.train.seed = steps, seed
     run = out_dir / "model"
     print(f"[2/3] training the cpu preset for {steps} steps -> {run}")
-    train(data, cfg, run, resume=True)
+    try:
+        train(data, cfg, run, resume=True)
+    except ResumeConfigMismatch:  # a demo run of another version: keep it, start afresh
+        kept = run.with_name(f"model-previous-{time.strftime('%Y%m%d-%H%M%S')}")
+        run.rename(kept)
+        print(f"      {run} was trained with another config; moved it to {kept}")
+        train(data, cfg, run, resume=True)
     plot_losses(run / "metrics.csv", out_dir / "losses.png", "Qantara cpu preset, Two-Room")
     print(f"[3/3] evaluating cem, bc, video_inverse on {eval_episodes} episodes")
     res = evaluate(

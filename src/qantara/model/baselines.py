@@ -77,6 +77,8 @@ class LeWMPredictor(nn.Module):
         n = z.shape[1]
         if n > self.pos.shape[1]:
             raise ValueError(f"LeWM predictor takes at most {self.pos.shape[1]} frames, got {n}")
+        dt = self.z_in.weight.dtype  # inputs follow the weights (a bf16 copy for inference)
+        z, actions = z.to(dt), actions.to(dt)
         x = self.z_in(z) + self.pos[:, :n]
         cond = self.action_emb(actions)
         for blk in self.blocks:
