@@ -58,8 +58,8 @@ class TrainConfig:
     # (results/bf16-training.json)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     # the predictor's attention in training: the library's fused kernel (flash attention on
-    # CUDA; on a CPU the faster at the paper preset in fp32, 4.5 against 6.1 s), or explicit
-    # scores with autograd's backward (the cpu preset's: faster at its size, and in bf16)
+    # CUDA; on a CPU the faster of the two at the paper preset in fp32), or explicit scores
+    # with autograd's backward (the cpu preset's: faster at its size, and in bf16)
     attention_kernel: Literal["explicit", "fused"] = "fused"
 
 
@@ -339,7 +339,8 @@ def preset(name: str, model: str = "qantara") -> Config:
                 latent_dim=D,
                 projector_hidden=512,
             ),
-            # the encoder's mirror, 32 decoded frames a step: about 5% of a step
+            # the encoder's mirror, 32 decoded frames a step: ~5% of a step, a fifth of SPEC's
+            # decoder (results/train-throughput.json, decoder_candidates_cpu)
             decoder=DecoderConfig(kind="transpose", channels=(128, 64, 32), frames=32),
             predictor=PredictorConfig(
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
