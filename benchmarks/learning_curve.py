@@ -6,6 +6,11 @@
     # SR of runs trained on datasets of several sizes (same collector seed, same steps)
     python benchmarks/learning_curve.py data --env tworoom --sizes 250 500 1000 \
         --steps 5000 --data data/tworoom-eval.h5 --out results/curve-tworoom-data.json
+    # a finished run stands in for its size (same preset and steps, checked), and the
+    # collector's policy can be named (e.g. Reacher's expert+random `mixed`)
+    python benchmarks/learning_curve.py data --env reacher --sizes 250 500 \
+        --existing 1000=runs/reacher-cpu-s11 --data data/reacher-eval.h5 --paradigms cem \
+        --out results/curve-reacher-data.json
 
 Evaluation starts come from the evaluation dataset (another collector seed), never from
 the training data, and nothing here is tuned on them. A PNG is written beside the JSON.
@@ -34,6 +39,20 @@ def rates(ckpt, data, episodes: int, seeds: tuple[int, ...], paradigms) -> dict:
     return {**out, "eval_seconds": time.perf_counter() - t0, "checkpoint": str(ckpt)}
 
 
+def _existing(spec: str, steps: int) -> tuple[int, Path]:
+    """`N=RUN` -> (N, RUN), refusing a run trained for another number of steps."""
+    from qantara import checkpoint
+
+    n, _, run = spec.partition("=")
+    if not n.isdigit() or not run:
+        raise SystemExit(f"--existing takes N=RUN, got {spec!r}")
+    doc = checkpoint.read_doc(Path(run))
+    trained = doc["config"]["train"]["steps"]
+    if trained != steps or doc["step"] != steps:
+        raise SystemExit(f"{run}: trained {doc['step']} of {trained} steps, the curve uses {steps}")
+    return int(n), Path(run)
+
+
 def plot(points: list[dict], x: str, paradigms, out_png: Path, title: str) -> None:
     import matplotlib
 
@@ -58,10 +77,19 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("mode", choices=["steps", "data"])
     ap.add_argument("--run", help="steps: the run directory with kept checkpoints")
+    ap.add_argument("--at", type=int, nargs="*", help="steps: only these kept steps (default all)")
     ap.add_argument("--env", help="data: the environment to collect and train on")
     ap.add_argument("--sizes", type=int, nargs="*", default=[250, 500, 1000])
     ap.add_argument("--steps", type=int, default=5000, help="data: training steps per run")
     ap.add_argument("--seed", type=int, default=11, help="data: training seed")
+    ap.add_argument("--policy", help="data: the collector's policy (default: the env's)")
+    ap.add_argument(
+        "--existing",
+        nargs="*",
+        default=[],
+        metavar="N=RUN",
+        help="data: a finished run on N episodes of the same collector, used as that point",
+    )
     ap.add_argument("--data", required=True, help="the evaluation dataset")
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--eval-seeds", type=int, default=1)
@@ -73,7 +101,12 @@ def main() -> None:
     points = []
     if args.mode == "steps":
         run = Path(args.run)
-        for ckpt in sorted(run.glob("step_*")):
+        kept = sorted(run.glob("step_*"))
+        if args.at:
+            kept = [c for c in kept if int(c.name[5:]) in args.at]
+            if len(kept) != len(set(args.at)):
+                raise SystemExit(f"{run}: kept steps are {[c.name for c in run.glob('step_*')]}")
+        for ckpt in kept:
             points.append({"training_steps": int(ckpt.name[5:])})
             points[-1] |= rates(ckpt, args.data, args.episodes, seeds, args.paradigms)
             print(points[-1], flush=True)
@@ -84,16 +117,23 @@ def main() -> None:
         from qantara.train.loop import train
 
         work = Path(args.workdir)
-        for n in args.sizes:
-            data = work / f"{args.env}-{n}.h5"
-            if not data.exists():
-                collect(args.env, n, data, seed=1, workers=2)
-            cfg = preset("cpu")
-            cfg.train.steps, cfg.train.seed = args.steps, args.seed
-            run = work / f"{args.env}-{n}-s{args.seed}"
-            t0 = time.perf_counter()
-            train(data, cfg, run, resume=True)
-            points.append({"dataset_episodes": n, "train_seconds": time.perf_counter() - t0})
+        existing = dict(_existing(e, args.steps) for e in args.existing)
+        kw = {"policy": args.policy} if args.policy else {}
+        tag = f"-{args.policy}" if args.policy else ""
+        for n in sorted(set(args.sizes) | set(existing)):
+            if n in existing:
+                run, seconds = existing[n], None
+            else:
+                data = work / f"{args.env}{tag}-{n}.h5"
+                if not data.exists():
+                    collect(args.env, n, data, seed=1, workers=2, collector_kwargs=kw)
+                cfg = preset("cpu")
+                cfg.train.steps, cfg.train.seed = args.steps, args.seed
+                run = work / f"{args.env}{tag}-{n}-s{args.seed}"
+                t0 = time.perf_counter()
+                train(data, cfg, run, resume=True)
+                seconds = time.perf_counter() - t0
+            points.append({"dataset_episodes": n, "run": str(run), "train_seconds": seconds})
             points[-1] |= rates(run, args.data, args.episodes, seeds, args.paradigms)
             print(points[-1], flush=True)
         x, title = "dataset_episodes", f"{args.env}: SR against dataset size ({args.steps} steps)"

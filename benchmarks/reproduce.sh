@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 3 hours in all; each step can be run on its own. Safe to run again: every
+# About 5 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -33,19 +33,34 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: tworoom 11, reacher 11 (about 40 minutes each here).
+# Done so far: tworoom 11, reacher 11, pusht 11 and the baselines on tworoom 11 (40-75
+# minutes each here: results/suite-cpu.md has every run's wall time).
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
-for cell in "tworoom 11" "reacher 11"; do
+for cell in "tworoom 11" "reacher 11" "pusht 11"; do
   # shellcheck disable=SC2086
   bash benchmarks/suite_run.sh $cell $STEPS
 done
+for model in lewm gcbc; do
+  bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
+done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json"
-for env in tworoom reacher; do
+for env in tworoom reacher pusht; do
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot
   $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"
 done
+
+# what limits Reacher (issue 14): SR at the run's kept checkpoints; model against planner
+# error on the same starts; the same run on expert + random (`mixed`) training data, its
+# checkpoint kept out of checkpoints/ (an experiment, not a suite cell)
+$P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+  --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
+$P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+  --episodes $EPISODES --out "$R/model-vs-planner-reacher.json"
+TRAIN_POLICY=mixed CHECKPOINTS="$RUNS/experiments" bash benchmarks/suite_run.sh reacher 11 "$STEPS"
+$P benchmarks/model_vs_planner.py --checkpoint "$RUNS/experiments/reacher-mixed-cpu-s11" \
+  --data "$D/reacher-eval.h5" --episodes $EPISODES --out "$R/model-vs-planner-reacher-mixed.json"
 
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \

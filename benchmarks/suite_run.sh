@@ -6,6 +6,7 @@
 #
 #   bash benchmarks/suite_run.sh ENV SEED [STEPS] [MODEL]   # ENV: tworoom pusht cube reacher
 #                                                           # MODEL: qantara (default) lewm gcbc
+#   TRAIN_POLICY=mixed bash benchmarks/suite_run.sh reacher 11  # another training collector
 #
 # Safe to run again: collection is skipped when the file exists, training resumes from the
 # run's last checkpoint, evaluation overwrites its JSON atomically.
@@ -15,8 +16,14 @@ ENV=$1
 SEED=$2
 STEPS=${3:-5000}
 MODEL=${4:-qantara}
-NAME=$ENV-cpu-s$SEED
-[ "$MODEL" = qantara ] || NAME=$ENV-$MODEL-cpu-s$SEED
+# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `mixed`): its
+# data and run are named ENV-POLICY, and the suite table leaves them out
+TRAIN_POLICY=${TRAIN_POLICY:-}
+TRAIN=$ENV-cpu    # the training file
+TAG=$ENV          # what names the run and the checkpoint
+if [ -n "$TRAIN_POLICY" ]; then TRAIN=$ENV-$TRAIN_POLICY; TAG=$ENV-$TRAIN_POLICY; fi
+[ "$MODEL" = qantara ] || TAG=$TAG-$MODEL
+NAME=$TAG-cpu-s$SEED
 Q=.venv/bin/qantara
 D=${DATA:-data}
 R=${RESULTS:-results}
@@ -28,16 +35,22 @@ EPISODES=${EPISODES:-50}
 SEEDS=${SEEDS:-3}
 EVAL_POLICY=()
 [ "$ENV" = reacher ] && EVAL_POLICY=(--policy random)
+# Cube's cost is rendering (ENVS.md): draw only the rows clips with frameskip 5 read
+RENDER=()
+[ "$ENV" = cube ] && RENDER=(--render-every 5)
 mkdir -p "$D" "$R/suite" "$RUNS"
-[ -f "$D/$ENV-cpu.h5" ] || $Q collect "$ENV" --episodes "$TRAIN_EPISODES" --out "$D/$ENV-cpu.h5" \
-  --seed 1 --results "$R/suite/$ENV-collect-train.json"
+POLICY=()
+[ -z "$TRAIN_POLICY" ] || POLICY=(--policy "$TRAIN_POLICY")
+[ -f "$D/$TRAIN.h5" ] || $Q collect "$ENV" --episodes "$TRAIN_EPISODES" --out "$D/$TRAIN.h5" \
+  --seed 1 "${RENDER[@]}" "${POLICY[@]}" --results "$R/suite/${TRAIN%-cpu}-collect-train.json"
 [ -f "$D/$ENV-eval.h5" ] || $Q collect "$ENV" --episodes "$EVAL_EPISODES" --out "$D/$ENV-eval.h5" \
-  --seed 777 "${EVAL_POLICY[@]}" --results "$R/suite/$ENV-collect-eval.json"
+  --seed 777 "${EVAL_POLICY[@]}" "${RENDER[@]}" --results "$R/suite/$ENV-collect-eval.json"
 
 RUN=$RUNS/$NAME
 CKPT=$C/$NAME
-$Q train --data "$D/$ENV-cpu.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
+$Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
   --train.keep_every 1000 --resume > "$RUN.summary.json"
+cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
 mkdir -p "$CKPT"
 cp "$RUN/$(printf 'step_%07d' "$STEPS")"/{model.safetensors,config.json} "$CKPT/"
 cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"

@@ -66,6 +66,12 @@ def _cells(runs: list, paradigms) -> dict:
     return out
 
 
+def _train_seconds(eval_json: Path) -> float | None:
+    """The run's training wall time, from the summary suite_run.sh copies beside its eval."""
+    f = eval_json.with_name(eval_json.stem + "-train.json")
+    return json.loads(f.read_text())["seconds"] if f.exists() else None
+
+
 def collect(suite: Path) -> dict:
     found: dict = {}
     for f in sorted(suite.glob("*-cpu-s*.json")):
@@ -82,11 +88,14 @@ def collect(suite: Path) -> dict:
             row = {"train_seeds": [s for s, _, _ in runs], "files": [str(f) for _, f, _ in runs]}
             row["paradigms"] = _cells(runs, PARADIGMS)
             row["eval_wall_seconds"] = [d.get("wall_seconds_total") for _, _, d in runs]
+            row["train_wall_seconds"] = [_train_seconds(f) for _, f, _ in runs]
         for model, paradigms in BASELINES.items():
             b = sorted(found.get((env, model), []))
             if b:
                 row.setdefault("baselines", {})[model] = {
                     "train_seeds": [s for s, _, _ in b],
+                    "train_wall_seconds": [_train_seconds(f) for _, f, _ in b],
+                    "eval_wall_seconds": [d.get("wall_seconds_total") for _, _, d in b],
                     **_cells(b, paradigms),
                 }
         if row:
@@ -133,7 +142,29 @@ def markdown(envs: dict) -> str:
     for env in ENVS:
         cells = [f"{cell(env, p)} / {TARGET[env].get(p, '-')} / {PAPER[env][p]}" for p in PARADIGMS]
         lines.append(f"| {env} | " + " | ".join(cells) + f" | {cell(env, 'gcbc', 'gcbc')} |")
+    lines += [
+        "",
+        "Wall time on this 2-core machine, minutes per run (training; evaluation of every "
+        "paradigm the checkpoint serves, 50 episodes x 3 eval seeds)",
+        "",
+        "| env | model | train seeds | training | evaluation |",
+        "|---|---|---|---|---|",
+    ]
+    for env in ENVS:
+        row = envs.get(env, {})
+        models = [("qantara", row)] if "paradigms" in row else []
+        models += list(row.get("baselines", {}).items())
+        for model, r in models:
+            lines.append(
+                f"| {env} | {model} | {', '.join(map(str, r['train_seeds']))} | "
+                f"{_minutes(r.get('train_wall_seconds'))} | {_minutes(r.get('eval_wall_seconds'))} |"
+            )
     return "\n".join(lines) + "\n"
+
+
+def _minutes(xs) -> str:
+    xs = [x for x in xs or [] if x is not None]
+    return " / ".join(f"{x / 60:.1f}" for x in xs) if xs else "-"
 
 
 def main() -> None:

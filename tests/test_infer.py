@@ -500,3 +500,67 @@ def test_shipped_checkpoints_load_and_act_with_every_paradigm(folder):
         a = pol.act(px, px)
         assert a.shape == (1, env.action_space.shape[0]) and np.isfinite(a).all()
         assert (a >= env.action_space.low).all() and (a <= env.action_space.high).all()
+
+
+@pytest.mark.parametrize("paradigm", ["cem", "bc"])
+def test_frames_the_policy_does_not_read_are_not_drawn_and_nothing_changes(paradigm):
+    """Lazy rendering (envs with `render_pixels`): the same frames reach the policy when
+    it reads one, the same outcomes, and the skipped steps really draw nothing."""
+    from qantara.envs.reacher import ReacherEnv
+
+    model, cfg = _random_model(6)
+    cfg.plan.horizon = 2  # a CEM plan covers 10 env steps, a BC chunk 5
+    n, budget = 2, 12
+    env = ReacherEnv(image_size=64)
+    starts = []
+    for i in range(n):
+        env.reset(seed=i)
+        starts.append(env.get_state())
+    data = {
+        "start_state": np.stack(starts),
+        "goal_state": np.stack(starts[::-1]),
+        "goal_pixels": np.zeros((n, 64, 64, 3), np.uint8),
+        "image_size": 64,
+    }
+
+    class Seen(Policy):
+        def act(self, px, goal=None, active=None):
+            if self.reads_next_obs:
+                self.read.append(px.copy())
+            return super().act(px, goal, active=active)
+
+    class Eager:  # the same policy without `reads_next_obs`: every frame is drawn
+        def __init__(self, inner):
+            self.inner = inner
+
+        def reset(self, *a, **k):
+            self.inner.reset(*a, **k)
+
+        def act(self, *a, **k):
+            return Seen.act(self.inner, *a, **k)
+
+    draws = {"n": 0}
+    real = ReacherEnv.render
+
+    def counting(self):
+        draws["n"] += 1
+        return real(self)
+
+    runs = {}
+    for name in ("lazy", "eager"):
+        pol = Seen(model, cfg, _norm(2), paradigm)
+        pol.read = []
+        wrapper = pol if name == "lazy" else Eager(pol)
+        draws["n"] = 0
+        ReacherEnv.render = counting
+        try:
+            r = run_episodes("reacher", wrapper, data, seed=0, budget=budget, progress=False)
+        finally:
+            ReacherEnv.render = real
+        runs[name] = (r, pol.read, draws["n"])
+    (lazy, lazy_read, lazy_draws), (eager, eager_read, eager_draws) = runs["lazy"], runs["eager"]
+    assert len(lazy_read) == len(eager_read) == budget // (10 if paradigm == "cem" else 5) + 1
+    for a, b in zip(lazy_read, eager_read):
+        np.testing.assert_array_equal(a, b)
+    assert lazy["success"].tolist() == eager["success"].tolist()
+    assert lazy_draws < eager_draws

@@ -133,3 +133,20 @@ def test_random_collector_and_qpos_columns(tmp_path):
     np.testing.assert_allclose(qvel, state[:, 2:4], atol=1e-6)
     with pytest.raises(ValueError, match="unknown collector policy 'dance'"):
         collect("reacher", 1, tmp_path / "x.h5", collector_kwargs={"policy": "dance"})
+
+
+def test_mixed_collector_is_expert_or_random_per_episode():
+    """`mixed` spends its episode's first draw on the choice, then is exactly that policy."""
+    from qantara.envs.reacher import collect_episode
+
+    env = ReacherEnv(render_pixels=False)
+    kinds = set()
+    for s in range(6):
+        mixed = collect_episode(env, np.random.default_rng(s), 12, "mixed")
+        rng = np.random.default_rng(s)
+        kind = "random" if rng.random() < 0.5 else "expert"
+        kinds.add(kind)
+        same = collect_episode(env, rng, 12, kind)
+        np.testing.assert_array_equal(mixed["action"], same["action"])
+        np.testing.assert_array_equal(mixed["qpos"], same["qpos"])
+    assert kinds == {"expert", "random"}

@@ -188,8 +188,11 @@ def test_train_cli_resume_uses_the_checkpoint_config(tworoom_file, tmp_path, cap
     tiny = ["--encoder.cnn_channels", "8", "8", "16", "16", "--train.batch_size", "8"]
     tiny += ["--train.ckpt_every", "2"]
     assert cli(base + tiny) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] == 3  # stdout is the summary alone
     # no overrides: the checkpoint's config, not the cpu preset's, so nothing differs
     assert cli(["train", "--data", str(tworoom_file), "--out", out, "--resume"]) == 0
+    run = capsys.readouterr()
+    assert "resuming from" in run.err and json.loads(run.out)["steps"] == 3
     rc = cli(base + ["--resume", "--objective.gamma", "0.5"])
     assert rc == 2 and "objective.gamma" in capsys.readouterr().err
     rc = cli(base + ["--resume", "--preset", "paper"])

@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument(
         "--policy",
         help="the collector: pusht expert|mixed|weak|edges (default expert), "
-        "reacher expert|random (default expert)",
+        "reacher expert|random|mixed (default expert)",
     )
     c.add_argument(
         "--look", choices=["fast", "original"], help="cube: fast (default) or ogbench's picture"

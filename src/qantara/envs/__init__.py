@@ -125,7 +125,7 @@ register(
         "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps "
         "(or uniform random actions)",
         episode_steps=200,
-        policies=("expert", "random"),
+        policies=("expert", "random", "mixed"),
         gym_id="qantara/ReacherHard-v0",
     )
 )

@@ -188,7 +188,7 @@ def random_reachable_point(rng: np.random.Generator) -> np.ndarray:
     return np.array([r * np.cos(th), r * np.sin(th)])
 
 
-POLICIES = ("expert", "random")
+POLICIES = ("expert", "random", "mixed")
 
 
 def collect_episode(
@@ -196,9 +196,12 @@ def collect_episode(
 ) -> dict:
     """`expert`: noisy IK+PD play, the env's target first, then a new internal target every
     30-50 steps. `random`: uniform actions in [-1, 1]^2 (LeWM evaluates Reacher on starts
-    and goals of such data)."""
+    and goals of such data). `mixed`: expert or random, half each, drawn per episode, so a
+    model sees both the expert's actions and those a planner's samples look like."""
     if policy not in POLICIES:
         raise ConfigError(f"Reacher policy must be one of {POLICIES}, got {policy!r}")
+    if policy == "mixed":
+        policy = "random" if rng.random() < 0.5 else "expert"
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
     expert = ReacherExpert(env, rng)
     expert.aim_at_point(env.target())

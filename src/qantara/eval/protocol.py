@@ -95,6 +95,13 @@ def run_episodes(
     """Run every episode in lockstep with one batched policy call per env step."""
     n = len(data["start_state"])
     env_list = [envs.make(env_name, image_size=data["image_size"]) for _ in range(n)]
+    # Frames are drawn only when the policy will read them (a new plan or chunk) or the
+    # episode is recorded: rendering never changes an env's dynamics, and drawing frames
+    # nobody reads is most of Cube's evaluation time.
+    lazy = hasattr(policy, "reads_next_obs")
+    for env in env_list:
+        if lazy and hasattr(env, "render_pixels"):
+            env.render_pixels = False
     obs = []
     for i, env in enumerate(env_list):
         o, _ = env.reset(seed=seed * 100_003 + i)
@@ -113,6 +120,12 @@ def run_episodes(
     for t in tqdm(range(budget), desc=desc, disable=not progress, leave=False):
         if success.all():
             break
+        if lazy:
+            for i in range(n):
+                stale = not getattr(env_list[i], "render_pixels", True)
+                wanted = policy.reads_next_obs and not success[i]
+                if stale and t > 0 and (wanted or i < len(frames)):
+                    obs[i] = env_list[i].render()
         px = np.stack(obs)
         for i in range(len(frames)):
             frames[i].append(np.concatenate([px[i], goal[i]], axis=1))

@@ -327,6 +327,12 @@ class Policy:
     def needs_goal(self) -> bool:
         return self.paradigm.needs_goal
 
+    @property
+    def reads_next_obs(self) -> bool:
+        """Whether the next `act` encodes its observation (a plan or chunk is due); while
+        queued actions remain it is not read, so a caller may skip rendering it."""
+        return not self.queue
+
     def reset(self, episodes: int, seed: int = 0) -> None:
         self.queue: list[np.ndarray] = []
         self.z_hist: torch.Tensor | None = None
@@ -337,7 +343,8 @@ class Policy:
 
     @torch.inference_mode()
     def encode(self, pixels: np.ndarray) -> torch.Tensor:
-        px = torch.as_tensor(np.ascontiguousarray(pixels), device=self.device)
+        # a copy only where needed: frames from some renderers are read-only views
+        px = torch.as_tensor(np.require(pixels, requirements=["C", "W"]), device=self.device)
         return self.model.encode(px)
 
     def _update_context(self, z: torch.Tensor) -> None:

@@ -11,6 +11,7 @@ import csv
 import io
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -112,12 +113,14 @@ def train(
     if ds.skipped_episodes and rank == 0:
         print(
             f"note: skipped {ds.skipped_episodes} of {len(ds.ep_len)} episodes shorter than "
-            f"one clip ({ds.span} rows)"
+            f"one clip ({ds.span} rows)",
+            file=sys.stderr,
         )
     if ds.image_shape[0] != cfg.encoder.image_size:
         print(
             f"note: dataset frames are {ds.image_shape[0]} px; the encoder resizes them to "
-            f"{cfg.encoder.image_size} px"
+            f"{cfg.encoder.image_size} px",
+            file=sys.stderr,
         )
     if tc.batch_size % world:
         raise ConfigError(f"train.batch_size {tc.batch_size} is not divisible by {world} ranks")
@@ -137,7 +140,7 @@ def train(
         checkpoint.load_optimizer(out_dir, opt)
         start = int(doc["step"])
         if rank == 0:
-            print(f"resuming from {doc['folder']} at step {start}")
+            print(f"resuming from {doc['folder']} at step {start}", file=sys.stderr)
     net = model
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel as DDP
