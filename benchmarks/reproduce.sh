@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 5 hours in all; each step can be run on its own. Safe to run again: every
+# About 6 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -45,7 +45,7 @@ for model in lewm gcbc; do
   bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json"
-for env in tworoom reacher pusht; do
+for env in tworoom reacher; do  # pusht: not made yet
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot
   $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"
