@@ -19,12 +19,13 @@ if [ "${QUICK:-0}" = 1 ]; then
   TRAIN_EPISODES=60 EVAL_EPISODES=40 STEPS=10 EPISODES=2 SEEDS=1 LATENCY=1
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
-  DEMO="--episodes 40 --steps 10 --eval-episodes 2"
+  DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT=""
 else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
   REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO=""
+  CURVE_AT="1000 2000 3000 4000 5000"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
 CKPT=$C/tworoom-cpu-s11
@@ -54,8 +55,10 @@ done
 # what limits Reacher (issue 14): SR at the run's kept checkpoints; model against planner
 # error on the same starts; the same run on expert + random (`mixed`) training data, its
 # checkpoint kept out of checkpoints/ (an experiment, not a suite cell)
+# (not made yet: curve-reacher-steps.json, model-vs-planner-reacher-mixed.json)
+# shellcheck disable=SC2086
 $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
-  --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
+  --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
 $P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher.json"
 TRAIN_POLICY=mixed CHECKPOINTS="$RUNS/experiments" bash benchmarks/suite_run.sh reacher 11 "$STEPS"

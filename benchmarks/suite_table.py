@@ -155,10 +155,12 @@ def markdown(envs: dict) -> str:
         models = [("qantara", row)] if "paradigms" in row else []
         models += list(row.get("baselines", {}).items())
         for model, r in models:
-            lines.append(
-                f"| {env} | {model} | {', '.join(map(str, r['train_seeds']))} | "
-                f"{_minutes(r.get('train_wall_seconds'))} | {_minutes(r.get('eval_wall_seconds'))} |"
+            train, run_eval = (
+                _minutes(r.get("train_wall_seconds")),
+                _minutes(r.get("eval_wall_seconds")),
             )
+            seeds = ", ".join(map(str, r["train_seeds"]))
+            lines.append(f"| {env} | {model} | {seeds} | {train} | {run_eval} |")
     return "\n".join(lines) + "\n"
 
 

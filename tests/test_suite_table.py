@@ -46,9 +46,14 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     row = envs["pusht"]
     assert row["train_seeds"] == [11, 22]
     cem = row["paradigms"]["cem"]
-    assert cem["success_rate"] == pytest.approx(50.0) and cem["success_rate_std"] == pytest.approx(10.0)
+    assert cem["success_rate"] == pytest.approx(50.0) and cem["success_rate_std"] == pytest.approx(
+        10.0
+    )
     assert cem["per_seed"] == [40.0, 60.0] and cem["started_solved"] == 2
-    assert row["train_wall_seconds"] == [1811.0, 1822.0] and row["eval_wall_seconds"] == [600.0, 660.0]
+    assert row["train_wall_seconds"] == [1811.0, 1822.0] and row["eval_wall_seconds"] == [
+        600.0,
+        660.0,
+    ]
     lewm = row["baselines"]["lewm"]
     assert lewm["cem"]["success_rate"] == 90.0 and lewm["train_wall_seconds"] == [None]
     md = t.markdown(envs)
