@@ -55,7 +55,7 @@ done
 # what limits Reacher (issue 14): SR at the run's kept checkpoints; model against planner
 # error on the same starts; the same run on expert + random (`mixed`) training data, its
 # checkpoint kept out of checkpoints/ (an experiment, not a suite cell)
-# (not made yet: curve-reacher-steps.json, model-vs-planner-reacher-mixed.json)
+# (not made yet: curve-reacher-steps.json)
 # shellcheck disable=SC2086
 $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
