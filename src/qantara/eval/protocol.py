@@ -98,10 +98,11 @@ def run_episodes(
     # Frames are drawn only when the policy will read them (a new plan or chunk) or the
     # episode is recorded: rendering never changes an env's dynamics, and drawing frames
     # nobody reads is most of Cube's evaluation time.
-    lazy = hasattr(policy, "reads_next_obs")
-    for env in env_list:
-        if lazy and hasattr(env, "render_pixels"):
-            env.render_pixels = False
+    drawn_on_read = np.array(
+        [hasattr(policy, "reads_next_obs") and hasattr(env, "render_pixels") for env in env_list]
+    )
+    for i in np.flatnonzero(drawn_on_read):
+        env_list[i].render_pixels = False
     obs = []
     for i, env in enumerate(env_list):
         o, _ = env.reset(seed=seed * 100_003 + i)
@@ -120,11 +121,10 @@ def run_episodes(
     for t in tqdm(range(budget), desc=desc, disable=not progress, leave=False):
         if success.all():
             break
-        if lazy:
-            for i in range(n):
-                stale = not getattr(env_list[i], "render_pixels", True)
-                wanted = policy.reads_next_obs and not success[i]
-                if stale and t > 0 and (wanted or i < len(frames)):
+        if t > 0 and drawn_on_read.any():
+            reads = policy.reads_next_obs
+            for i in np.flatnonzero(drawn_on_read):
+                if (reads and not success[i]) or i < len(frames):
                     obs[i] = env_list[i].render()
         px = np.stack(obs)
         for i in range(len(frames)):
