@@ -19,12 +19,12 @@ if [ "${QUICK:-0}" = 1 ]; then
   TRAIN_EPISODES=60 EVAL_EPISODES=40 STEPS=10 EPISODES=2 SEEDS=1 LATENCY=1
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
-  DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT=""
+  DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" VAL_EPISODES=10
 else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
   REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
-  CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO=""
+  CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
   CURVE_AT="1000 2000 3000 4000 5000"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
@@ -52,18 +52,28 @@ for env in tworoom reacher; do  # pusht: not made yet
   $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"
 done
 
-# what limits Reacher (issue 14): SR at the run's kept checkpoints; model against planner
-# error on the same starts; the same run on expert + random (`mixed`) training data, its
-# checkpoint kept out of checkpoints/ (an experiment, not a suite cell)
+# what limited Reacher (issue 14): SR at the suite run's kept checkpoints; model against
+# planner error on the same starts for the suite's checkpoint (mixed data) and for the same
+# run on expert data only (an experiment: kept out of checkpoints/ and of the suite table);
+# both on starts of a third collector seed (778), where the switch to `mixed` was decided
 # (not made yet: curve-reacher-steps.json)
 # shellcheck disable=SC2086
 $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
 $P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher.json"
-TRAIN_POLICY=mixed CHECKPOINTS="$RUNS/experiments" bash benchmarks/suite_run.sh reacher 11 "$STEPS"
-$P benchmarks/model_vs_planner.py --checkpoint "$RUNS/experiments/reacher-mixed-cpu-s11" \
-  --data "$D/reacher-eval.h5" --episodes $EPISODES --out "$R/model-vs-planner-reacher-mixed.json"
+XC=$RUNS/experiments/checkpoints
+TRAIN_POLICY=expert RUNS="$RUNS/experiments" CHECKPOINTS="$XC" \
+  bash benchmarks/suite_run.sh reacher 11 "$STEPS"
+$P benchmarks/model_vs_planner.py --checkpoint "$XC/reacher-expert-cpu-s11" \
+  --data "$D/reacher-eval.h5" --episodes $EPISODES --out "$R/model-vs-planner-reacher-expert.json"
+mkdir -p "$R/validation"
+$Q collect reacher --episodes "$VAL_EPISODES" --out "$D/reacher-val778.h5" --seed 778 \
+  --policy random --results "$R/validation/reacher-collect-val778.json"
+for ck in "$C/reacher-cpu-s11" "$XC/reacher-expert-cpu-s11"; do
+  $Q eval --checkpoint "$ck" --data "$D/reacher-val778.h5" --paradigm cem --episodes $EPISODES \
+    --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$R/validation/$(basename "$ck")-val778.json"
+done
 
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \

@@ -6,7 +6,12 @@
 #
 #   bash benchmarks/suite_run.sh ENV SEED [STEPS] [MODEL]   # ENV: tworoom pusht cube reacher
 #                                                           # MODEL: qantara (default) lewm gcbc
-#   TRAIN_POLICY=mixed bash benchmarks/suite_run.sh reacher 11  # another training collector
+#   TRAIN_POLICY=expert bash benchmarks/suite_run.sh reacher 11  # another training collector
+#
+# Reacher's training collector is `mixed` (each episode expert or uniform random, half each):
+# on starts of a third collector seed (778) CEM reached 82% from it against 20% from expert
+# episodes alone (results/validation/), since the planner's cost must rank actions the expert
+# never takes. The other envs train on their scripted expert.
 #
 # Safe to run again: collection is skipped when the file exists, training resumes from the
 # run's last checkpoint, evaluation overwrites its JSON atomically.
@@ -16,12 +21,14 @@ ENV=$1
 SEED=$2
 STEPS=${3:-5000}
 MODEL=${4:-qantara}
-# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `mixed`): its
+SUITE_POLICY=""   # the env's default collector
+[ "$ENV" = reacher ] && SUITE_POLICY=mixed
+# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `expert`): its
 # data and run are named ENV-POLICY, and the suite table leaves them out
-TRAIN_POLICY=${TRAIN_POLICY:-}
+TRAIN_POLICY=${TRAIN_POLICY:-$SUITE_POLICY}
 TRAIN=$ENV-cpu    # the training file
 TAG=$ENV          # what names the run and the checkpoint
-if [ -n "$TRAIN_POLICY" ]; then TRAIN=$ENV-$TRAIN_POLICY; TAG=$ENV-$TRAIN_POLICY; fi
+if [ "$TRAIN_POLICY" != "$SUITE_POLICY" ]; then TRAIN=$ENV-$TRAIN_POLICY; TAG=$ENV-$TRAIN_POLICY; fi
 [ "$MODEL" = qantara ] || TAG=$TAG-$MODEL
 NAME=$TAG-cpu-s$SEED
 Q=.venv/bin/qantara
