@@ -20,11 +20,13 @@ if [ "${QUICK:-0}" = 1 ]; then
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
   DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" VAL_EPISODES=10
+  README_TABLE=()  # toy numbers stay out of the README
 else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
   REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
+  README_TABLE=(--readme README.md)
   CURVE_AT="1000 2000 3000 4000 5000"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
@@ -45,7 +47,7 @@ done
 for model in lewm gcbc; do
   bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
-$P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json"
+$P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 for env in tworoom reacher; do  # pusht: not made yet
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot

@@ -1,6 +1,7 @@
 """The cpu-scale suite table: every results/suite/ENV-cpu-sSEED.json in one file.
 
     python benchmarks/suite_table.py [--suite results/suite] [--out results/suite-cpu.json]
+        [--readme README.md]   # also replace the README's copy, between its two markers
 
 Per environment and paradigm: the mean over training seeds of each run's success rate
 (each run's own rate is already the mean over its 3 eval seeds x 50 episodes), the
@@ -120,7 +121,7 @@ def markdown(envs: dict) -> str:
         return _fmt(row.get("paradigms", {}).get(p))
 
     lines = [
-        "Table 1 layout: CEM planning, success rate % (mean +- population std over training seeds)",
+        "**Table 1 layout**: CEM planning, success rate % (mean +- population std over training seeds)",
         "",
         "| env | Qantara cpu | LeWM cpu (same pipeline) | target (cpu) | paper Qantara "
         "(full scale) | paper LeWM (reproduction) |",
@@ -134,7 +135,7 @@ def markdown(envs: dict) -> str:
         )
     lines += [
         "",
-        "Table 2 layout: three paradigms from one checkpoint, and GCBC (cpu / target / paper)",
+        "**Table 2 layout**: three paradigms from one checkpoint, and GCBC (cpu / target / paper)",
         "",
         "| env | CEM | BC | video-inverse | GCBC (cpu) |",
         "|---|---|---|---|---|",
@@ -144,7 +145,7 @@ def markdown(envs: dict) -> str:
         lines.append(f"| {env} | " + " | ".join(cells) + f" | {cell(env, 'gcbc', 'gcbc')} |")
     lines += [
         "",
-        "Wall time on this 2-core machine, minutes per run (training; evaluation of every "
+        "**Wall time** on this 2-core machine, minutes per run (training; evaluation of every "
         "paradigm the checkpoint serves, 50 episodes x 3 eval seeds)",
         "",
         "| env | model | train seeds | training | evaluation |",
@@ -169,10 +170,24 @@ def _minutes(xs) -> str:
     return " / ".join(f"{x / 60:.1f}" for x in xs) if xs else "-"
 
 
+README_BEGIN = "<!-- results/suite-cpu.md begin: python benchmarks/suite_table.py --readme README.md -->"
+README_END = "<!-- results/suite-cpu.md end -->"
+
+
+def splice(text: str, table: str) -> str:
+    """`text` with what lies between the README's two markers replaced by `table`."""
+    if text.count(README_BEGIN) != 1 or text.count(README_END) != 1:
+        raise SystemExit(f"the README needs exactly one {README_BEGIN!r} and one {README_END!r}")
+    head, rest = text.split(README_BEGIN)
+    _, tail = rest.split(README_END)
+    return f"{head}{README_BEGIN}\n{table}{README_END}{tail}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--suite", default="results/suite")
     ap.add_argument("--out", default="results/suite-cpu.json")
+    ap.add_argument("--readme", help="a Markdown file whose marked block gets the table")
     args = ap.parse_args()
     envs = collect(Path(args.suite))
     doc = {
@@ -186,7 +201,13 @@ def main() -> None:
         "targets_cpu": TARGET,
     }
     write_result(args.out, doc)
-    Path(args.out).with_suffix(".md").write_text(markdown(envs))
+    table = markdown(envs)
+    Path(args.out).with_suffix(".md").write_text(table)
+    if args.readme:
+        readme = Path(args.readme)
+        tmp = readme.with_name(readme.name + ".tmp")
+        tmp.write_text(splice(readme.read_text(), table))
+        tmp.replace(readme)
 
 
 if __name__ == "__main__":

@@ -60,3 +60,13 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     assert "| pusht | 50.0 +- 10.0 (2 seeds) | 90.0 (1 seed) |" in md
     assert "| pusht | qantara | 11, 22 | 30.2 / 30.4 | 10.0 / 11.0 |" in md
     assert "99.0" not in md and "| cube | not run | not run |" in md
+
+
+def test_readme_copy_is_replaced_between_its_markers_only():
+    t = _table()
+    text = f"intro\n{t.README_BEGIN}\nold table\n{t.README_END}\nafter\n"
+    out = t.splice(text, "| new |\n")
+    assert out == f"intro\n{t.README_BEGIN}\n| new |\n{t.README_END}\nafter\n"
+    assert t.splice(out, "| new |\n") == out  # running it again changes nothing
+    with pytest.raises(SystemExit, match="needs exactly one"):
+        t.splice("no markers here", "| new |\n")
