@@ -121,7 +121,8 @@ def markdown(envs: dict) -> str:
         return _fmt(row.get("paradigms", {}).get(p))
 
     lines = [
-        "**Table 1 layout**: CEM planning, success rate % (mean +- population std over training seeds)",
+        "**Table 1 layout**: CEM planning, success rate % "
+        "(mean +- population std over training seeds)",
         "",
         "| env | Qantara cpu | LeWM cpu (same pipeline) | target (cpu) | paper Qantara "
         "(full scale) | paper LeWM (reproduction) |",
@@ -170,7 +171,9 @@ def _minutes(xs) -> str:
     return " / ".join(f"{x / 60:.1f}" for x in xs) if xs else "-"
 
 
-README_BEGIN = "<!-- results/suite-cpu.md begin: python benchmarks/suite_table.py --readme README.md -->"
+README_BEGIN = (
+    "<!-- results/suite-cpu.md begin: python benchmarks/suite_table.py --readme README.md -->"
+)
 README_END = "<!-- results/suite-cpu.md end -->"
 
 

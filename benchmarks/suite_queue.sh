@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Suite cells one after another (one heavy job at a time), skipping every cell whose
+# evaluation JSON already exists; a cell cut off by the end of a session resumes from its
+# last training checkpoint when the queue is started again.
+#
+#   bash benchmarks/suite_queue.sh tworoom:22 tworoom:33 pusht:22 cube:11:lewm
+#
+# A cell is ENV:SEED[:MODEL]; STEPS (default 5000) and suite_run.sh's variables pass through.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+R=${RESULTS:-results}
+for cell in "$@"; do
+  IFS=: read -r env seed model <<< "$cell"
+  model=${model:-qantara}
+  tag=$env
+  [ "$model" = qantara ] || tag=$env-$model
+  out=$R/suite/$tag-cpu-s$seed.json
+  if [ -f "$out" ]; then
+    echo "skip $cell: $out exists" >&2
+    continue
+  fi
+  echo "run $cell ($(date -u +%H:%M))" >&2
+  bash benchmarks/suite_run.sh "$env" "$seed" "${STEPS:-5000}" "$model"
+done
