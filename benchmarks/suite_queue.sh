@@ -6,6 +6,7 @@
 #   bash benchmarks/suite_queue.sh tworoom:22 tworoom:33 pusht:22 cube:11:lewm
 #
 # A cell is ENV:SEED[:MODEL]; STEPS (default 5000) and suite_run.sh's variables pass through.
+# RUN_CELL replaces the command a cell runs (the tests use it to record the order).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 R=${RESULTS:-results}
@@ -20,5 +21,5 @@ for cell in "$@"; do
     continue
   fi
   echo "run $cell ($(date -u +%H:%M))" >&2
-  bash benchmarks/suite_run.sh "$env" "$seed" "${STEPS:-5000}" "$model"
+  ${RUN_CELL:-bash benchmarks/suite_run.sh} "$env" "$seed" "${STEPS:-5000}" "$model"
 done

@@ -2,6 +2,8 @@
 
 import importlib.util
 import json
+import os
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -70,3 +72,21 @@ def test_readme_copy_is_replaced_between_its_markers_only():
     assert t.splice(out, "| new |\n") == out  # running it again changes nothing
     with pytest.raises(SystemExit, match="needs exactly one"):
         t.splice("no markers here", "| new |\n")
+
+
+def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
+    (tmp_path / "suite").mkdir()
+    (tmp_path / "suite" / "tworoom-cpu-s11.json").write_text("{}")
+    (tmp_path / "suite" / "cube-lewm-cpu-s11.json").write_text("{}")
+    log, record = tmp_path / "ran.txt", tmp_path / "record.sh"
+    record.write_text(f'echo "$*" >> {log}\n')
+    env = {**os.environ, "RESULTS": str(tmp_path), "RUN_CELL": f"bash {record}"}
+    cells = ["tworoom:11", "tworoom:22", "cube:11:lewm", "cube:11:gcbc", "reacher:33"]
+    subprocess.run(
+        ["bash", str(ROOT / "benchmarks" / "suite_queue.sh"), *cells], env=env, check=True
+    )
+    assert log.read_text().splitlines() == [
+        "tworoom 22 5000 qantara",
+        "cube 11 5000 gcbc",
+        "reacher 33 5000 qantara",
+    ]
