@@ -317,6 +317,16 @@ def _build(cls, d: dict, prefix: str = ""):
     return cls(**kw)
 
 
+# One `cpu` preset serves all four environments (64 px, frameskip 5, batch 64, 5000 steps,
+# the per-env CEM iterations of ENV_PLAN_DEFAULTS); what differs per environment is data,
+# set in benchmarks/suite_run.sh. Measured reasons (results/suite/, 3 eval seeds x 50):
+# - tworoom: CEM 100 / BC 58 / video-inverse 63 against targets 90 / 50 / 50.
+# - pusht: 75 / 64 / 69 against 70 / 50 / 50, CEM at SPEC's 30 iterations.
+# - reacher: CEM 17 on expert episodes with model error 84% on the same starts
+#   (results/model-vs-planner-reacher-expert.json); the same preset on expert + random
+#   episodes reached 73 (82 on collector-seed-778 starts): Reacher's limit was the data's
+#   action coverage, not image size, width or steps.
+# - cube: 1000 episodes rendered one row in five (the rows clips read at frameskip 5).
 def preset(name: str, model: str = "qantara") -> Config:
     """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores), for Qantara
     or one of its baselines (`lewm`, `gcbc`) on the same encoder and data."""
