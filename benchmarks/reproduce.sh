@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 6 hours in all; each step can be run on its own. Safe to run again: every
+# About 8 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -36,11 +36,11 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: tworoom 11, reacher 11, pusht 11 and the baselines on tworoom 11 (40-75
+# Done so far: tworoom 11, reacher 11, pusht 11, cube 11 and the baselines on tworoom 11 (40-75
 # minutes each here: results/suite-cpu.md has every run's wall time).
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
-for cell in "tworoom 11" "reacher 11" "pusht 11"; do
+for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11"; do
   # shellcheck disable=SC2086
   bash benchmarks/suite_run.sh $cell $STEPS
 done
@@ -48,7 +48,7 @@ for model in lewm gcbc; do
   bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
-for env in tworoom reacher; do  # pusht: not made yet
+for env in tworoom reacher pusht cube; do
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot
   $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"

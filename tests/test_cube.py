@@ -165,3 +165,16 @@ def test_qpos_and_qvel_columns(cube_file):
         qpos, qvel, state = f["qpos"][()], f["qvel"][()], f["state"][()]
     np.testing.assert_allclose(qpos, state[:, :21], atol=1e-6)
     np.testing.assert_allclose(qvel, state[:, 21 : 21 + qvel.shape[1]], atol=1e-5)
+
+
+def test_rollout_segments_read_only_rendered_frames(cube_file):
+    """The rollout figure's ground truth is drawn frames, never the blank unrendered rows."""
+    from qantara.report.rollouts import read_segments
+
+    norm = ClipDataset(cube_file).normaliser
+    seg = read_segments(cube_file, norm, frameskip=5, steps=4, episodes=3, seed=1)
+    with h5py.File(cube_file) as f:
+        rendered = f["rendered"][()].astype(bool)
+    for _, s in seg["starts"]:
+        assert rendered[s + 5 * np.arange(5)].all()
+    assert (seg["frames"].reshape(len(seg["starts"]), 5, -1).max(-1) > 0).all()

@@ -43,21 +43,33 @@ def read_segments(
     seed: int = 0,
 ) -> dict[str, np.ndarray]:
     """`episodes` random segments of `steps` frameskip-spaced transitions, one per episode:
-    frames (E, steps+1, H, W, 3) uint8 and normalised action tokens (E, steps, fs*A)."""
+    frames (E, steps+1, H, W, 3) uint8 and normalised action tokens (E, steps, fs*A).
+    In datasets that rendered only some rows (Cube), every frame of a segment is a
+    rendered one."""
     span = steps * frameskip + 1
     with open_dataset(data_path) as f:
         cols = validate(data_path, f)
         ep_len, ep_off = cols["ep_len"][()], cols["ep_offset"][()]
-        long_enough = np.flatnonzero(ep_len >= span)
-        if len(long_enough) == 0:
+        rendered = cols["rendered"][()].astype(bool) if "rendered" in cols else None
+
+        def segment_starts(e: int) -> np.ndarray:
+            s = ep_off[e] + np.arange(max(ep_len[e] - span + 1, 0))
+            if rendered is None:
+                return s
+            return s[rendered[s[:, None] + frameskip * np.arange(steps + 1)[None]].all(1)]
+
+        usable = [e for e in range(len(ep_len)) if len(segment_starts(e))]
+        if not usable:
             raise DatasetError(
                 f"{data_path}: no episode has {span} rows ({steps} steps every {frameskip})"
+                + (" with every frame rendered" if rendered is not None else "")
             )
         rng = np.random.default_rng(seed)
-        chosen = rng.choice(long_enough, size=min(episodes, len(long_enough)), replace=False)
+        chosen = rng.choice(usable, size=min(episodes, len(usable)), replace=False)
         frames, tokens, starts = [], [], []
         for e in sorted(chosen):
-            s = int(ep_off[e] + rng.integers(ep_len[e] - span + 1))
+            valid = segment_starts(e)
+            s = int(valid[rng.integers(len(valid))])
             rows = s + frameskip * np.arange(steps + 1)
             frames.append(cols["pixels"][rows])
             raw = cols["action"][s : s + steps * frameskip].astype(np.float32)
