@@ -27,7 +27,7 @@ else
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
   README_TABLE=(--readme README.md)
-  CURVE_AT="1000 2000 3000 4000 5000"
+  CURVE_AT="1000 3000 5000"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
 CKPT=$C/tworoom-cpu-s11
@@ -58,7 +58,6 @@ done
 # planner error on the same starts for the suite's checkpoint (mixed data) and for the same
 # run on expert data only (an experiment: kept out of checkpoints/ and of the suite table);
 # both on starts of a third collector seed (778), where the switch to `mixed` was decided
-# (not made yet: curve-reacher-steps.json)
 # shellcheck disable=SC2086
 $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
