@@ -326,7 +326,9 @@ def _build(cls, d: dict, prefix: str = ""):
 #   (results/model-vs-planner-reacher-expert.json); the same preset on expert + random
 #   episodes reached 73 (82 on collector-seed-778 starts): Reacher's limit was the data's
 #   action coverage, not image size, width or steps.
-# - cube: 1000 episodes rendered one row in five (the rows clips read at frameskip 5).
+# - cube: 74 / 53 / 53 against 70 / 50 / 50, from 1000 episodes rendered one row in five
+#   (the rows clips read at frameskip 5); 60 of 150 starts were already solved, and on
+#   the others BC and video-inverse reach ~21%: the next thing to measure there.
 def preset(name: str, model: str = "qantara") -> Config:
     """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores), for Qantara
     or one of its baselines (`lewm`, `gcbc`) on the same encoder and data."""

@@ -18,6 +18,7 @@ import torch
 
 from ..config import Config
 from ..data.hdf5 import open_dataset, validate
+from ..data.stats import window_starts
 from ..errors import ConfigError, DatasetError
 from ..infer.rollout import Context, bc_actions, rollout, slide, video_inverse_actions
 from ..model.encoder import preprocess, to_pixels
@@ -51,32 +52,29 @@ def read_segments(
         cols = validate(data_path, f)
         ep_len, ep_off = cols["ep_len"][()], cols["ep_offset"][()]
         rendered = cols["rendered"][()].astype(bool) if "rendered" in cols else None
-
-        def segment_starts(e: int) -> np.ndarray:
-            s = ep_off[e] + np.arange(max(ep_len[e] - span + 1, 0))
-            if rendered is None:
-                return s
-            return s[rendered[s[:, None] + frameskip * np.arange(steps + 1)[None]].all(1)]
-
-        usable = [e for e in range(len(ep_len)) if len(segment_starts(e))]
-        if not usable:
+        starts = window_starts(ep_len, ep_off, span - 1)  # every segment that fits
+        if rendered is not None:
+            starts = starts[rendered[starts[:, None] + frameskip * np.arange(steps + 1)].all(1)]
+        episode_of = np.searchsorted(ep_off, starts, side="right") - 1
+        usable = np.unique(episode_of)
+        if len(usable) == 0:
             raise DatasetError(
                 f"{data_path}: no episode has {span} rows ({steps} steps every {frameskip})"
                 + (" with every frame rendered" if rendered is not None else "")
             )
         rng = np.random.default_rng(seed)
         chosen = rng.choice(usable, size=min(episodes, len(usable)), replace=False)
-        frames, tokens, starts = [], [], []
+        frames, tokens, picked = [], [], []
         for e in sorted(chosen):
-            valid = segment_starts(e)
+            valid = starts[episode_of == e]
             s = int(valid[rng.integers(len(valid))])
             rows = s + frameskip * np.arange(steps + 1)
             frames.append(cols["pixels"][rows])
             raw = cols["action"][s : s + steps * frameskip].astype(np.float32)
             tok = np.nan_to_num(norm.normalise("action", raw), nan=0.0)
             tokens.append(tok.reshape(steps, -1).astype(np.float32))
-            starts.append((int(e), s))
-    return {"frames": np.stack(frames), "tokens": np.stack(tokens), "starts": starts}
+            picked.append((int(e), s))
+    return {"frames": np.stack(frames), "tokens": np.stack(tokens), "starts": picked}
 
 
 @torch.no_grad()
