@@ -36,18 +36,27 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: tworoom 11, reacher 11, pusht 11, cube 11 and the baselines on tworoom 11 (40-75
-# minutes each here: results/suite-cpu.md has every run's wall time).
+# Done so far: seed 11 of every env, tworoom 22, and the baselines on tworoom 11 (40-75
+# minutes each here: results/suite-cpu.md has every run's wall time). These first cells
+# were shipped all float32 (FLOAT16=""); later ones store predictor and decoder in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
-for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11"; do
+for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11" "tworoom 22"; do
   # shellcheck disable=SC2086
-  bash benchmarks/suite_run.sh $cell $STEPS
+  FLOAT16="" bash benchmarks/suite_run.sh $cell $STEPS
 done
 for model in lewm gcbc; do
-  bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
+  FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
+done
+NEW_CELLS=()  # "ENV SEED [MODEL]" of the cells shipped with float16 predictors, as they finish
+for cell in "${NEW_CELLS[@]}"; do
+  read -r env seed model <<< "$cell"
+  bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
 done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
+# what float16 storage changes, per module, on one shipped checkpoint of each env and model
+$P benchmarks/export_precision.py --checkpoints "$C"/{tworoom,reacher,pusht,cube}-cpu-s11 \
+  "$C"/tworoom-{lewm,gcbc}-cpu-s11 --out "$R/export-precision.json"
 for env in tworoom reacher pusht cube; do
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot

@@ -14,7 +14,7 @@
 # never takes. The other envs train on their scripted expert.
 #
 # Safe to run again: collection is skipped when the file exists, training resumes from the
-# run's last checkpoint, evaluation overwrites its JSON atomically.
+# run's last checkpoint, export and evaluation replace their outputs atomically.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ENV=$1
@@ -58,8 +58,15 @@ CKPT=$C/$NAME
 $Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
   --train.keep_every 1000 --resume > "$RUN.summary.json"
 cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
-mkdir -p "$CKPT"
-cp "$RUN/$(printf 'step_%07d' "$STEPS")"/{model.safetensors,config.json} "$CKPT/"
+# the shipped weights, evaluated as shipped: predictor (and decoder) stored in float16, the
+# encoder in float32 (benchmarks/export_precision.py: its BatchNorm projector turns float16
+# rounding into a 2% latent error on Two-Room). FLOAT16="" ships all float32, as the first
+# seed-11 cells were.
+FLOAT16=${FLOAT16-predictor decoder}
+[ "$MODEL" = gcbc ] && FLOAT16=${FLOAT16/ decoder/}  # GCBC has no decoder
+HALF=()
+[ -z "$FLOAT16" ] || HALF=(--float16 $FLOAT16)
+$Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" "${HALF[@]}"
 cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
 $Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \
   --seed 0 --eval-seeds "$SEEDS" --latency-episodes 5 --out "$R/suite/$NAME.json" \

@@ -12,7 +12,7 @@ from qantara.train.loop import TrainingDiverged, step_generator, train
 from qantara.train.objective import compute_losses
 from qantara.train.optim import lr_at
 
-from .conftest import tiny_config
+from .conftest import randomise_zero_init, tiny_config
 
 
 def _losses(run):
@@ -297,3 +297,68 @@ def test_keep_every_spares_checkpoints_from_pruning(tworoom_file, tmp_path):
     train(tworoom_file, cfg, tmp_path / "run", progress=False)
     kept = sorted(int(p.name[5:]) for p in (tmp_path / "run").glob("step_*"))
     assert kept == [4, 8, 10, 12]  # multiples of 4, and the last two
+
+
+def test_export_stores_named_modules_in_float16_and_loads_them_back(tmp_path, capsys):
+    from safetensors import safe_open
+
+    from qantara.cli import main
+    from qantara.model.world_model import WorldModel
+    from qantara.normaliser import Normaliser
+
+    cfg = tiny_config()
+    norm = Normaliser({"action": np.zeros(2, np.float32)}, {"action": np.ones(2, np.float32)})
+    model = randomise_zero_init(WorldModel(cfg))
+    opt = torch.optim.Adam(model.parameters())
+    for p in model.parameters():
+        p.grad = torch.zeros_like(p)
+    opt.step()  # optimiser state to leave behind
+    checkpoint.save(tmp_path / "run", model, cfg, norm, 7, optimizer=opt)
+    out = tmp_path / "shipped"
+    assert (
+        main(
+            [
+                "export",
+                str(tmp_path / "run"),
+                "--out",
+                str(out),
+                "--float16",
+                "predictor",
+                "decoder",
+            ]
+        )
+        == 0
+    )
+    assert "predictor decoder in float16" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "model.safetensors"]
+    with safe_open(out / "model.safetensors", "pt") as f:
+        dtypes = {k: f.get_slice(k).get_dtype() for k in f.keys()}
+    ref = model.state_dict()
+    for k, dt in dtypes.items():
+        want = (
+            "F16"
+            if k.split(".")[0] in ("predictor", "decoder") and ref[k].is_floating_point()
+            else None
+        )
+        assert dt == (want or {torch.float32: "F32", torch.int64: "I64"}[ref[k].dtype]), k
+    loaded, cfg2, _, doc = checkpoint.load(out)
+    assert doc["step"] == 7 and doc["export"]["float16"] == ["decoder", "predictor"]
+    for k, v in loaded.state_dict().items():
+        assert v.dtype == ref[k].dtype, k  # loaded back into the fp32 model
+        if k.split(".")[0] in ("predictor", "decoder") and v.is_floating_point():
+            torch.testing.assert_close(v, ref[k].half().float(), rtol=0, atol=0)
+        else:
+            torch.testing.assert_close(v, ref[k], rtol=0, atol=0)  # the encoder untouched
+    size = lambda p: (p / "model.safetensors").stat().st_size  # noqa: E731
+    assert size(out) < 0.75 * size(checkpoint.resolve(tmp_path / "run"))
+
+    (tmp_path / ".shipped.old.tmp-1").mkdir()  # what an export killed mid-swap leaves
+    (tmp_path / ".shipped.tmp-2").mkdir()
+    checkpoint.export(tmp_path / "run", out)  # replaces the earlier export: all float32 now
+    assert checkpoint.read_doc(out)["export"]["float16"] == []
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries left
+    with pytest.raises(checkpoint.CheckpointError, match="no module \\['predictr'\\]"):
+        checkpoint.export(tmp_path / "run", tmp_path / "x", float16=("predictr",))
+    (tmp_path / "notackpt").mkdir()
+    with pytest.raises(checkpoint.CheckpointError, match="not a checkpoint folder"):
+        checkpoint.export(tmp_path / "run", tmp_path / "notackpt")

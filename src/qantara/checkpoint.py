@@ -4,6 +4,10 @@ A run directory holds `step_XXXXXXX/` folders (model.safetensors, optim.safetens
 config.json) and a `latest` file naming the newest complete one. A folder is
 written under a temporary name and renamed, then `latest` is replaced
 atomically, so a kill at any moment leaves the previous checkpoint usable.
+
+`export` writes the weights-only folder that is shipped (no optimiser state), optionally
+stored in float16: half the bytes, and loaded back into the fp32 model, so what is
+evaluated is exactly the shipped file.
 """
 
 from __future__ import annotations
@@ -165,6 +169,8 @@ def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
             raise CheckpointError(
                 f"{file}: tensor {k!r} is {list(shape)}, the config's model needs {list(v.shape)}"
             )
+        if v.dtype == torch.float32 and dtype in _HALF:
+            continue  # a half-precision export: loaded back as fp32
         if dtype != _DTYPES.get(v.dtype):
             raise CheckpointError(
                 f"{file}: tensor {k!r} is {dtype}, the model's is {_DTYPES.get(v.dtype)}"
@@ -172,6 +178,7 @@ def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
 
 
 _DTYPES = {torch.float32: "F32", torch.bfloat16: "BF16", torch.float16: "F16", torch.int64: "I64"}
+_HALF = ("F16", "BF16")
 
 
 def load_weights(
@@ -185,7 +192,55 @@ def load_weights(
     for k, v in state.items():
         if v.is_floating_point() and not torch.isfinite(v).all():
             raise CheckpointError(f"{file}: tensor {k!r} holds NaN or infinite values")
-    model.load_state_dict({k: v.to(map_location) for k, v in state.items()})
+    model.load_state_dict({k: v.to(map_location) for k, v in state.items()})  # copy_ casts
+
+
+def export(path: str | os.PathLike, out: str | os.PathLike, float16: tuple[str, ...] = ()) -> Path:
+    """The shipped form of a checkpoint (a run directory or a step folder): its weights and
+    config.json, without optimiser state. Floating tensors of the top-level modules named
+    in `float16` (e.g. "predictor", "decoder") are stored as float16, half their bytes;
+    they load back into the fp32 model. Written under a temporary name and renamed over
+    `out`, replacing an earlier export."""
+    doc = read_doc(path)
+    folder = Path(doc.pop("folder"))
+    state = _safetensors(folder / "model.safetensors", "weights")
+    modules = {k.split(".", 1)[0] for k in state}
+    unknown = sorted(set(float16) - modules)
+    if unknown:
+        raise CheckpointError(
+            f"{folder}: no module {unknown} to store in float16 (has {sorted(modules)})"
+        )
+    for k, v in state.items():
+        if not v.is_floating_point():
+            continue
+        if not torch.isfinite(v).all():
+            raise CheckpointError(f"{folder}/model.safetensors: tensor {k!r} is not finite")
+        if k.split(".", 1)[0] in float16:
+            state[k] = v.half().contiguous()
+            if not torch.isfinite(state[k]).all():
+                raise CheckpointError(f"tensor {k!r} overflows float16: keep its module in float32")
+    out = Path(out)
+    if out.exists() and not (out / "model.safetensors").is_file():
+        raise CheckpointError(f"{out}: exists and is not a checkpoint folder; not replacing it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic.remove_stale(out.parent, out.name)
+    for old in out.parent.glob(f".{out.name}.old.tmp-*"):  # an export killed mid-swap
+        if out.exists():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(old, out)
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    save_file(state, tmp / "model.safetensors")
+    doc["export"] = {"from": str(folder), "float16": sorted(float16)}
+    (tmp / "config.json").write_text(json.dumps(doc, indent=1))
+    old = out.with_name(f".{out.name}.old.tmp-{os.getpid()}")
+    if out.exists():
+        os.replace(out, old)  # a kill from here to the rename below leaves the old one at `old`
+    atomic.commit(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
+    return out
 
 
 def config_of(doc: dict) -> Config:

@@ -1,4 +1,4 @@
-"""`qantara collect | inspect | train | eval | demo | bench`."""
+"""`qantara collect | inspect | train | export | eval | demo | bench`."""
 
 from __future__ import annotations
 
@@ -53,6 +53,16 @@ def cmd_inspect(args) -> int:
     from .data import describe
 
     print(describe(args.path))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from . import checkpoint
+
+    out = checkpoint.export(args.checkpoint, args.out, tuple(args.float16))
+    size = (out / "model.safetensors").stat().st_size
+    half = f", {' '.join(args.float16)} in float16" if args.float16 else ""
+    print(f"{out}: weights {size / 1e6:.1f} MB{half} + config.json")
     return 0
 
 
@@ -164,6 +174,21 @@ def main(argv: list[str] | None = None) -> int:
         help="with --resume: continue with values that differ from the checkpoint's",
     )
     t.set_defaults(fn=cmd_train, parser=t, takes_config_flags=True)
+
+    x = sub.add_parser(
+        "export", help="a checkpoint's shipped form: weights + config.json, no optimiser state"
+    )
+    x.add_argument("checkpoint", help="a run directory or a step folder")
+    x.add_argument("--out", required=True, help="the folder to write (replaced if it exists)")
+    x.add_argument(
+        "--float16",
+        nargs="+",
+        default=[],
+        metavar="MODULE",
+        help="store these modules' weights as float16 (half the bytes; loaded back as fp32), "
+        "e.g. predictor decoder: benchmarks/export_precision.py measures what it changes",
+    )
+    x.set_defaults(fn=cmd_export)
 
     from .eval.cli import add_commands as add_eval_commands
     from .report.cli import add_commands as add_report_commands
