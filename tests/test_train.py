@@ -38,12 +38,21 @@ def test_resumed_run_repeats_the_uninterrupted_losses(tworoom_file, tmp_path):
     cfg = tiny_config()
     cfg.train.steps = 10
     train(tworoom_file, cfg, tmp_path / "straight", progress=False)
-    train(tworoom_file, cfg, tmp_path / "resumed", progress=False, stop_after=5)
+    first = train(tworoom_file, cfg, tmp_path / "resumed", progress=False, stop_after=5)
     assert (tmp_path / "resumed" / "latest").read_text() == "step_0000005"
-    train(tworoom_file, cfg, tmp_path / "resumed", progress=False, resume=True)
+    second = train(tworoom_file, cfg, tmp_path / "resumed", progress=False, resume=True)
     a, b = _losses(tmp_path / "straight"), _losses(tmp_path / "resumed")
     assert [s for s, _ in a] == [s for s, _ in b] == list(range(1, 11))
     np.testing.assert_allclose([v for _, v in a], [v for _, v in b], rtol=1e-5)
+    # the run's time spans both processes: the summary's and metrics.csv's seconds go on
+    # from the checkpoint's, they do not restart at 0
+    saved = checkpoint.read_doc(tmp_path / "resumed" / "step_0000005")["meta"]["train_seconds"]
+    assert 0 < saved <= first["seconds"]
+    assert second["start_step"] == 5
+    assert second["seconds"] == pytest.approx(saved + second["seconds_this_process"])
+    with open(tmp_path / "resumed" / "metrics.csv") as f:
+        seconds = [float(r["seconds"]) for r in csv.DictReader(f)]
+    assert seconds == sorted(seconds) and seconds[5] > saved
 
 
 def test_checkpoint_is_tensors_and_json_and_reloads_exactly(tworoom_file, tmp_path):
@@ -354,6 +363,11 @@ def test_export_stores_named_modules_in_float16_and_loads_them_back(tmp_path, ca
 
     (tmp_path / ".shipped.old.tmp-1").mkdir()  # what an export killed mid-swap leaves
     (tmp_path / ".shipped.tmp-2").mkdir()
+    doc = json.loads((out / "config.json").read_text())
+    doc["export"]["float16"] = ["decoder"]  # float16 predictor tensors no export declared
+    (out / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(checkpoint.CheckpointError, match="tensor 'predictor.* is F16"):
+        checkpoint.load(out)
     checkpoint.export(tmp_path / "run", out)  # replaces the earlier export: all float32 now
     assert checkpoint.read_doc(out)["export"]["float16"] == []
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries left

@@ -146,9 +146,20 @@ def _safetensors(file: Path, what: str) -> dict[str, torch.Tensor]:
         raise CheckpointError(f"{file}: not a readable {what} safetensors file ({e})") from None
 
 
-def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
+def _float16_modules(doc: dict) -> tuple[str, ...]:
+    """The modules an export stored in float16 (config.json's export.float16)."""
+    half = doc.get("export", {}).get("float16", []) if isinstance(doc.get("export"), dict) else None
+    if not isinstance(half, list) or not all(isinstance(m, str) for m in half):
+        raise CheckpointError(f"{doc['folder']}/config.json: export.float16 must list module names")
+    return tuple(half)
+
+
+def _check_header(
+    file: Path, expected: dict[str, torch.Tensor], float16: tuple[str, ...] = ()
+) -> None:
     """Names, shapes and dtypes from the file's header against the model's, before any
-    tensor is read: swapped, missing or resized tensors are named, nothing is allocated."""
+    tensor is read: swapped, missing or resized tensors are named, nothing is allocated.
+    Tensors of the modules in `float16` (an export's) may be stored as F16 for an F32."""
     try:
         with safe_open(file, "pt") as f:
             header = {
@@ -169,8 +180,8 @@ def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
             raise CheckpointError(
                 f"{file}: tensor {k!r} is {list(shape)}, the config's model needs {list(v.shape)}"
             )
-        if v.dtype == torch.float32 and dtype in _HALF:
-            continue  # a half-precision export: loaded back as fp32
+        if v.dtype == torch.float32 and dtype == "F16" and k.split(".", 1)[0] in float16:
+            continue  # stored so by `export`, loaded back as fp32
         if dtype != _DTYPES.get(v.dtype):
             raise CheckpointError(
                 f"{file}: tensor {k!r} is {dtype}, the model's is {_DTYPES.get(v.dtype)}"
@@ -178,16 +189,17 @@ def _check_header(file: Path, expected: dict[str, torch.Tensor]) -> None:
 
 
 _DTYPES = {torch.float32: "F32", torch.bfloat16: "BF16", torch.float16: "F16", torch.int64: "I64"}
-_HALF = ("F16", "BF16")
 
 
 def load_weights(
     path: str | os.PathLike, model: torch.nn.Module, map_location: str = "cpu"
 ) -> None:
-    """Load model.safetensors into `model`; every tensor must match by name, shape and dtype,
-    and be finite."""
-    file = resolve(path) / "model.safetensors"
-    _check_header(file, model.state_dict())
+    """Load model.safetensors into `model`; every tensor must match by name, shape and dtype
+    (float16 for float32 only in the modules config.json's `export.float16` lists), and be
+    finite."""
+    doc = read_doc(path)
+    file = Path(doc["folder"]) / "model.safetensors"
+    _check_header(file, model.state_dict(), _float16_modules(doc))
     state = _safetensors(file, "weights")
     for k, v in state.items():
         if v.is_floating_point() and not torch.isfinite(v).all():
@@ -272,7 +284,7 @@ def load(path: str | os.PathLike, map_location: str = "cpu") -> tuple:
     )
     with torch.device("meta"):
         shapes = WorldModel(cfg).state_dict()
-    _check_header(Path(doc["folder"]) / "model.safetensors", shapes)
+    _check_header(Path(doc["folder"]) / "model.safetensors", shapes, _float16_modules(doc))
     model = WorldModel(cfg)
     load_weights(doc["folder"], model, map_location)
     model.eval()

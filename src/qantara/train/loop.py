@@ -64,6 +64,22 @@ def _truncate_metrics(path: Path, step: int) -> None:
     atomic.write_text(path, buf.getvalue())
 
 
+def _seconds_before(doc: dict, metrics: Path, step: int) -> float:
+    """The training time a resumed run had spent up to its checkpoint: saved in the
+    checkpoint's meta, or for checkpoints older than that field, the metrics row at that
+    step (0 when neither has it)."""
+    saved = doc.get("meta", {}).get("train_seconds")
+    if isinstance(saved, (int, float)) and math.isfinite(saved) and saved >= 0:
+        return float(saved)
+    if metrics.exists():
+        with open(metrics, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("step") and r.get("seconds")]
+        at = [float(r["seconds"]) for r in rows if int(float(r["step"])) == step]
+        if at:
+            return at[-1]
+    return 0.0
+
+
 def step_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed(seed * 1_000_003 + step)
 
@@ -135,10 +151,12 @@ def train(
     model = WorldModel(cfg).to(device)
     opt = make_optimizer(model, tc)
     start = 0
+    prior_seconds = 0.0  # training time of the steps before `start` (earlier processes)
     if doc is not None:
         checkpoint.load_weights(out_dir, model, map_location=device)
         checkpoint.load_optimizer(out_dir, opt)
         start = int(doc["step"])
+        prior_seconds = _seconds_before(doc, out_dir / "metrics.csv", start)
         if rank == 0:
             print(f"resuming from {doc['folder']} at step {start}", file=sys.stderr)
     net = model
@@ -235,7 +253,7 @@ def train(
             done = step + 1
             last = {k: float(v.detach()) for k, v in terms.items()}
             if rank == 0 and (done % tc.log_every == 0 or done == end):
-                el = time.perf_counter() - t0
+                el = prior_seconds + time.perf_counter() - t0
                 row = {**last, "step": done, "lr": lr, "seconds": round(el, 2)}
                 writer.writerow([row.get(c, "") for c in columns])
                 fcsv.flush()
@@ -259,6 +277,7 @@ def train(
                         "total_steps": total,
                         "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
                         "skipped_episodes": ds.skipped_episodes,
+                        "train_seconds": prior_seconds + time.perf_counter() - t0,
                     },
                 )
     finally:
@@ -268,11 +287,16 @@ def train(
         fcsv.close()
         if tb is not None:
             tb.close()
+    elapsed = time.perf_counter() - t0
     return {
         "steps": end,
         "total_steps": total,
-        "seconds": time.perf_counter() - t0,
-        # the time the loop waited for data, of the whole run: the data share of a step
+        # the run's training time over all its processes (a resumed run counts the time of
+        # the steps it resumed from, not the steps a kill lost), and this process's alone
+        "seconds": prior_seconds + elapsed,
+        "seconds_this_process": elapsed,
+        "start_step": start,
+        # the time this process waited for data: the data share of a step
         "data_wait_seconds": loader.wait_seconds,
         "last": last,
         "out": str(out_dir),
