@@ -148,7 +148,8 @@ def _safetensors(file: Path, what: str) -> dict[str, torch.Tensor]:
 
 def _float16_modules(doc: dict) -> tuple[str, ...]:
     """The modules an export stored in float16 (config.json's export.float16)."""
-    half = doc.get("export", {}).get("float16", []) if isinstance(doc.get("export"), dict) else None
+    export = doc.get("export", {})
+    half = export.get("float16", []) if isinstance(export, dict) else None
     if not isinstance(half, list) or not all(isinstance(m, str) for m in half):
         raise CheckpointError(f"{doc['folder']}/config.json: export.float16 must list module names")
     return tuple(half)
