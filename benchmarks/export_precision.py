@@ -58,7 +58,7 @@ def change(a, ref, span) -> dict:
     return {"action_change_median": float(np.median(d)), "action_change_max": float(d.max())}
 
 
-def measure(folder: Path, starts_n: int = 16) -> dict:
+def measure(folder: Path, paradigms: list[str] | None, starts_n: int = 16) -> dict:
     model, cfg, norm, doc = checkpoint.load(folder)
     stored = doc.get("export", {}).get("float16", [])
     env_name = doc["meta"]["dataset_attrs"]["env"]
@@ -68,10 +68,8 @@ def measure(folder: Path, starts_n: int = 16) -> dict:
     span = env.action_space.high - env.action_space.low
     with torch.no_grad():
         z = model.encode(torch.from_numpy(frames))
-    ref = {
-        p: first_actions(model, cfg, norm, p, env, starts, goals)
-        for p in MODEL_PARADIGMS[cfg.model]
-    }
+    served = [p for p in MODEL_PARADIGMS[cfg.model] if paradigms is None or p in paradigms]
+    ref = {p: first_actions(model, cfg, norm, p, env, starts, goals) for p in served}
     out = {"env": env_name, "model": cfg.model, "stored_float16": stored, "modules": {}}
     # the noise floor: the same weights, another policy seed (CEM's sampling, BC's noise)
     out["reseed"] = {
@@ -106,6 +104,9 @@ def main() -> None:
     )
     ap.add_argument("--out", default="results/export-precision.json")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--paradigms", nargs="+", help="only these (CEM at full budget takes minutes a module)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     doc = {
@@ -113,9 +114,11 @@ def main() -> None:
         + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "note": "each module rounded to float16 alone, the others float32; action changes are a "
         "share of the action range (max over action dims), median / max over 16 starts",
-        "checkpoints": {Path(c).name: measure(Path(c)) for c in args.checkpoints},
+        "checkpoints": {},
     }
-    write_result(args.out, doc)
+    for c in args.checkpoints:  # the file grows a checkpoint at a time: a cut-off run keeps it
+        doc["checkpoints"][Path(c).name] = measure(Path(c), args.paradigms)
+        write_result(args.out, doc)
 
 
 if __name__ == "__main__":

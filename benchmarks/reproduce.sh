@@ -55,8 +55,10 @@ for cell in "${NEW_CELLS[@]}"; do
 done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 # what float16 storage changes, per module, on one shipped checkpoint of each env and model
+# (the goal-blind paradigms only: CEM at its full budget takes minutes per module)
 $P benchmarks/export_precision.py --checkpoints "$C"/{tworoom,reacher,pusht,cube}-cpu-s11 \
-  "$C"/tworoom-{lewm,gcbc}-cpu-s11 --out "$R/export-precision.json"
+  "$C"/tworoom-{lewm,gcbc}-cpu-s11 --paradigms bc video_inverse gcbc --threads 2 \
+  --out "$R/export-precision.json"
 for env in tworoom reacher pusht cube; do
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot

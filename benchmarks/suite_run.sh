@@ -59,9 +59,9 @@ $Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --
   --train.keep_every 1000 --resume > "$RUN.summary.json"
 cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
 # the shipped weights, evaluated as shipped: predictor (and decoder) stored in float16, the
-# encoder in float32 (benchmarks/export_precision.py: its BatchNorm projector turns float16
-# rounding into a 2% latent error on Two-Room). FLOAT16="" ships all float32, as the first
-# seed-11 cells were.
+# encoder in float32 (results/export-precision.json: float16 rounding moves the encoder's
+# latents far more than the predictor's outputs). FLOAT16="" ships all float32, as the
+# first cells were.
 FLOAT16=${FLOAT16-predictor decoder}
 [ "$MODEL" = gcbc ] && FLOAT16=${FLOAT16/ decoder/}  # GCBC has no decoder
 HALF=()
