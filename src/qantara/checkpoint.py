@@ -242,7 +242,7 @@ def export(path: str | os.PathLike, out: str | os.PathLike, float16: tuple[str, 
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(old, out)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    tmp = atomic.temp_path(out)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     save_file(state, tmp / "model.safetensors")
