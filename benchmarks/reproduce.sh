@@ -48,7 +48,7 @@ done
 for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
-NEW_CELLS=("tworoom 33")  # "ENV SEED [MODEL]": cells shipped with float16 predictors
+NEW_CELLS=("tworoom 33" "reacher 22")  # "ENV SEED [MODEL]": cells shipped with float16 predictors
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
