@@ -19,7 +19,7 @@ if [ "${QUICK:-0}" = 1 ]; then
   TRAIN_EPISODES=60 EVAL_EPISODES=40 STEPS=10 EPISODES=2 SEEDS=1 LATENCY=1
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
-  DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" VAL_EPISODES=10
+  DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" CURVE_LATE="" VAL_EPISODES=10
   README_TABLE=()  # toy numbers stay out of the README
 else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
@@ -27,7 +27,7 @@ else
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
   README_TABLE=(--readme README.md)
-  CURVE_AT="1000 3000 5000"
+  CURVE_AT="1000 3000 5000" CURVE_LATE="3000 4000 5000"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
 CKPT=$C/tworoom-cpu-s11
@@ -36,9 +36,10 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: seed 11 of every env, tworoom 22 and 33, reacher 22, the baselines on tworoom 11 (40-75
-# minutes each here: results/suite-cpu.md has every run's wall time). These first cells
-# were shipped all float32 (FLOAT16=""); later ones store predictor and decoder in float16.
+# Done so far: seed 11 of every env, tworoom 22 and 33, reacher 22 and 33, the baselines on
+# tworoom 11 (40-75 minutes each here: results/suite-cpu.md has every run's wall time). The
+# first cells were shipped all float32 (FLOAT16=""); later ones store predictor and decoder
+# in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
 for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11" "tworoom 22"; do
@@ -48,7 +49,8 @@ done
 for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
-NEW_CELLS=("tworoom 33" "reacher 22")  # "ENV SEED [MODEL]": cells shipped with float16 predictors
+# "ENV SEED [MODEL]": the cells shipped with float16 predictors
+NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
@@ -74,6 +76,12 @@ $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/r
   --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
 $P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher.json"
+# seed 22, far below seed 11 with the same data and preset: the same two measurements
+# shellcheck disable=SC2086
+$P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s22" --data "$D/reacher-eval.h5" \
+  --at $CURVE_LATE --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-s22-steps.json"
+$P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s22" --data "$D/reacher-eval.h5" \
+  --episodes $EPISODES --out "$R/model-vs-planner-reacher-s22.json"
 XC=$RUNS/experiments/checkpoints
 TRAIN_POLICY=expert RUNS="$RUNS/experiments" CHECKPOINTS="$XC" \
   bash benchmarks/suite_run.sh reacher 11 "$STEPS"
