@@ -324,8 +324,10 @@ def _build(cls, d: dict, prefix: str = ""):
 # - pusht: 75 / 64 / 69 against 70 / 50 / 50, CEM at SPEC's 30 iterations.
 # - reacher: CEM 17 on expert episodes with model error 84% on the same starts
 #   (results/model-vs-planner-reacher-expert.json); the same preset on expert + random
-#   episodes reached 73 (82 on collector-seed-778 starts): Reacher's limit was the data's
-#   action coverage, not image size, width or steps.
+#   episodes reached 73 (82 on collector-seed-778 starts) with seed 11: the expert data's
+#   action coverage was the limit. Seeds 22 and 33 reach 27 and 28 on that data (model
+#   error 66% for seed 22, flat from step 3000: results/curve-reacher-s22-steps.json), so
+#   the preset is below Reacher's target of 60 over three seeds; not yet fixed.
 # - cube: 74 / 53 / 53 against 70 / 50 / 50, from 1000 episodes rendered one row in five
 #   (the rows clips read at frameskip 5); 60 of 150 starts were already solved, and on
 #   the others BC and video-inverse reach ~21%: the next thing to measure there.
