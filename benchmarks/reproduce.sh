@@ -37,9 +37,9 @@ mkdir -p "$D" "$R" "$RUNS"
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
 # Done so far: seed 11 of every env, tworoom 22 and 33, reacher 22 and 33, the baselines on
-# tworoom 11 and GCBC on pusht 11 (40-75 minutes each here: results/suite-cpu.md has every run's wall time). The
-# first cells were shipped all float32 (FLOAT16=""); later ones store predictor and decoder
-# in float16.
+# tworoom 11 and GCBC on pusht 11 (25-75 minutes each here: results/suite-cpu.md has every
+# run's wall time). The first cells were shipped all float32 (FLOAT16=""); later ones store
+# predictor and decoder in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
 for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11" "tworoom 22"; do
