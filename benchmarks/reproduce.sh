@@ -82,6 +82,8 @@ $P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s22" --data "$D/r
   --at $CURVE_LATE --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-s22-steps.json"
 $P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s22" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher-s22.json"
+$P benchmarks/loss_windows.py --suite "$R/suite" --column sigreg --windows 1500:2500 4500:5000 \
+  --out "$R/loss-windows.json"
 XC=$RUNS/experiments/checkpoints
 TRAIN_POLICY=expert RUNS="$RUNS/experiments" CHECKPOINTS="$XC" \
   bash benchmarks/suite_run.sh reacher 11 "$STEPS"
