@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 14 hours in all; each step can be run on its own. Safe to run again: every
+# About 16 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -50,7 +50,7 @@ for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 # "ENV SEED [MODEL]": the cells shipped with float16 predictors
-NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 11 gcbc")
+NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
