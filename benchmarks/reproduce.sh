@@ -36,10 +36,10 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: seed 11 of every env, tworoom 22 and 33, reacher 22 and 33, the baselines on
-# tworoom 11 and GCBC on pusht 11 (25-75 minutes each here: results/suite-cpu.md has every
-# run's wall time). The first cells were shipped all float32 (FLOAT16=""); later ones store
-# predictor and decoder in float16.
+# Done so far: all twelve Qantara cells (4 envs x seeds 11, 22, 33) and the baselines listed
+# in NEW_CELLS below (15-75 minutes each here: results/suite-cpu.md has every run's wall
+# time). The first cells were shipped all float32 (FLOAT16=""); later ones store predictor
+# and decoder in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
 for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11" "tworoom 22"; do
@@ -50,7 +50,7 @@ for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 # "ENV SEED [MODEL]": the cells shipped with float16 predictors
-NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc")
+NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
