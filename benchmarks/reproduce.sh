@@ -50,7 +50,7 @@ for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 # "ENV SEED [MODEL]": the cells shipped with float16 predictors
-NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm")
+NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm" "pusht 11 lewm")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
