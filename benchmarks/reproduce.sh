@@ -97,6 +97,8 @@ for ck in "$C/reacher-cpu-s11" "$XC/reacher-expert-cpu-s11"; do
   $Q eval --checkpoint "$ck" --data "$D/reacher-val778.h5" --paradigm cem --episodes $EPISODES \
     --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$R/validation/$(basename "$ck")-val778.json"
 done
+# a lower cpu lr for Qantara on Reacher seed 22 (ruled out), scored on the same starts
+LR=3e-4 STEPS="$STEPS" EPISODES=$EPISODES bash benchmarks/reacher_lr.sh 22
 
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
@@ -114,6 +116,9 @@ $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2
   --out "$R/rows-per-call.json"
 $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
 $P benchmarks/train_throughput.py --baseline 86e8a84 --repeats $REPEATS --out "$R/train-throughput.json"
+# a trained run's step (weights, optimiser state, data) against random weights, denormals
+$P benchmarks/trained_step.py --run "$RUNS/experiments/reacher-lr3e-4-cpu-s22" \
+  --data "$D/reacher-cpu.h5" --rounds $REPEATS_SHORT --out "$R/trained-step.json"
 $P benchmarks/bf16_training.py --data "$D/tworoom-cpu.h5" --steps $((STEPS < 300 ? 30 : 300)) \
   --out "$R/bf16-training.json" --plot "$R/bf16-training.png"
 
