@@ -72,8 +72,10 @@ def main() -> None:
         return model, opt
 
     states = {"trained": fresh(True), "random_init": fresh(False)}
-    pristine = {k: (copy.deepcopy(m.state_dict()), copy.deepcopy(o.state_dict()))
-                for k, (m, o) in states.items()}
+    pristine = {
+        k: (copy.deepcopy(m.state_dict()), copy.deepcopy(o.state_dict()))
+        for k, (m, o) in states.items()
+    }
     batches = [ds.batch(plan.indices(start + i)) for i in range(args.steps)]
 
     def block(name: str) -> float:
@@ -83,8 +85,9 @@ def main() -> None:
         model.train()
         t0 = time.perf_counter()
         for i, batch in enumerate(batches):
-            terms = compute_losses(model, batch, cfg, step_generator(0, start + i),
-                                   cfg.train.batch_size, 0, 1)
+            terms = compute_losses(
+                model, batch, cfg, step_generator(0, start + i), cfg.train.batch_size, 0, 1
+            )
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.train.grad_clip)
