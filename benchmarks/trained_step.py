@@ -1,7 +1,7 @@
 """Why a real training run steps slower than the throughput benchmark (issue 19).
 
 `train_throughput.py` times the cpu preset from random weights on random pixels (0.26 s
-a step); the suite's Qantara runs log 0.40-0.82 s a step over steps 1000-5000 on the same
+a step); the suite's Qantara runs log 0.30-0.82 s a step over steps 1000-5000 on the same
 machine, while LeWM runs hold 0.17-0.20 s. This times training steps resumed from a run's
 checkpoint (its weights, optimiser state and data) against the same steps from random
 weights, and each with the CPU's denormal floats flushed to zero, in one process,
