@@ -118,7 +118,7 @@ $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/com
 $P benchmarks/train_throughput.py --baseline 86e8a84 --repeats $REPEATS --out "$R/train-throughput.json"
 # a trained run's step (weights, optimiser state, data) against random weights, denormals
 $P benchmarks/trained_step.py --run "$RUNS/experiments/reacher-lr3e-4-cpu-s22" \
-  --data "$D/reacher-cpu.h5" --rounds $REPEATS_SHORT --out "$R/trained-step.json"
+  --data "$D/reacher-cpu.h5" --rounds $REPEATS_SHORT --logged "$R/suite" --out "$R/trained-step.json"
 $P benchmarks/bf16_training.py --data "$D/tworoom-cpu.h5" --steps $((STEPS < 300 ? 30 : 300)) \
   --out "$R/bf16-training.json" --plot "$R/bf16-training.png"
 

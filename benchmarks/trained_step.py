@@ -5,7 +5,8 @@ a step); the suite's Qantara runs log 0.30-0.82 s a step over steps 1000-5000 on
 machine, while LeWM runs hold 0.17-0.20 s. This times training steps resumed from a run's
 checkpoint (its weights, optimiser state and data) against the same steps from random
 weights, and each with the CPU's denormal floats flushed to zero, in one process,
-alternating the variants so that machine drift hits them alike.
+alternating the variants so that machine drift hits them alike; it also records the
+logged step time of every run in `--logged` with the host CPU its results name.
 
     python benchmarks/trained_step.py --run runs/reacher-cpu-s22 --data data/reacher-cpu.h5 \
         --out results/trained-step.json
@@ -15,6 +16,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import csv
+import json
 import shlex
 import statistics
 import sys
@@ -45,12 +48,35 @@ def denormal_share(tensors) -> float:
     return d / max(n, 1)
 
 
+def logged_step_seconds(files: list[Path], lo: int = 1000, hi: int = 5000) -> dict:
+    """Seconds per step over steps lo..hi from each run's logged metrics (the `seconds`
+    column), with the host CPU its evaluation JSON beside it names."""
+    out = {}
+    for f in sorted(files):
+        with open(f, newline="") as fh:
+            sec = {int(r["step"]): float(r["seconds"]) for r in csv.DictReader(fh)}
+        if lo not in sec or hi not in sec:
+            continue
+        ev = f.with_name(f.name.replace("-metrics.csv", ".json"))
+        cpu = json.loads(ev.read_text()).get("provenance", {}).get("cpu") if ev.exists() else None
+        out[f.name.removesuffix("-metrics.csv")] = {
+            "seconds_per_step": (sec[hi] - sec[lo]) / (hi - lo),
+            "cpu": cpu,
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--run", required=True, help="a training run directory (its latest step)")
     ap.add_argument("--data", required=True, help="the run's training data")
     ap.add_argument("--steps", type=int, default=6, help="steps per timed block")
     ap.add_argument("--rounds", type=int, default=3, help="blocks per variant, alternating")
+    ap.add_argument(
+        "--logged",
+        default="results/suite",
+        help="a folder of runs' *-metrics.csv whose logged step times to record beside",
+    )
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     doc = checkpoint.read_doc(Path(args.run))
@@ -120,6 +146,9 @@ def main() -> None:
             "trained_over_random_init": med["trained"] / med["random_init"],
             "flush_speedup_trained": med["trained"] / med["trained_flush"],
             "flush_speedup_random_init": med["random_init"] / med["random_init_flush"],
+            "logged_seconds_per_step_1000_5000": logged_step_seconds(
+                list(Path(args.logged).glob("*-metrics.csv"))
+            ),
             "denormal_share": {
                 "weights": denormal_share(model.parameters()),
                 "optimiser_state": denormal_share(
