@@ -20,6 +20,7 @@ if [ "${QUICK:-0}" = 1 ]; then
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
   CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
   DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" CURVE_LATE="" VAL_EPISODES=10
+  CURVE_SIZES="20 40"
   README_TABLE=()  # toy numbers stay out of the README
 else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
@@ -27,7 +28,7 @@ else
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
   CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
   README_TABLE=(--readme README.md)
-  CURVE_AT="1000 3000 5000" CURVE_LATE="3000 4000 5000"
+  CURVE_AT="1000 3000 5000" CURVE_LATE="3000 4000 5000" CURVE_SIZES="250 500"
 fi
 REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
 CKPT=$C/tworoom-cpu-s11
@@ -97,6 +98,18 @@ for ck in "$C/reacher-cpu-s11" "$XC/reacher-expert-cpu-s11"; do
   $Q eval --checkpoint "$ck" --data "$D/reacher-val778.h5" --paradigm cem --episodes $EPISODES \
     --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$R/validation/$(basename "$ck")-val778.json"
 done
+# SR against dataset size: seed 11 on 250 and 500 episodes of the same mixed collector
+# (collector seed 1, same steps), the shipped 1000-episode seed-11 checkpoint as the last point
+# shellcheck disable=SC2086
+$P benchmarks/learning_curve.py data --env reacher --policy mixed --sizes $CURVE_SIZES \
+  --steps "$STEPS" --existing "$TRAIN_EPISODES=$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+  --paradigms cem --episodes $EPISODES --workdir "$RUNS/curves" --out "$R/curve-reacher-data.json"
+mkdir -p "$R/curve-reacher-data"  # their logged losses, kept beside the curve
+for n in $CURVE_SIZES; do
+  cp "$RUNS/curves/reacher-mixed-$n-s11/metrics.csv" "$R/curve-reacher-data/reacher-mixed-$n-s11-metrics.csv"
+done
+$P benchmarks/loss_windows.py --suite "$R/curve-reacher-data" --column sigreg \
+  --windows 1500:2500 4500:5000 --out "$R/curve-reacher-data/loss-windows.json"
 # a lower cpu lr for Qantara on Reacher seed 22 (ruled out), scored on the same starts
 LR=3e-4 STEPS="$STEPS" EPISODES=$EPISODES bash benchmarks/reacher_lr.sh 22
 
