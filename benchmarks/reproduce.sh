@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 19 hours in all; each step can be run on its own. Safe to run again: every
+# About 21 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
