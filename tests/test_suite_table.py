@@ -90,3 +90,71 @@ def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
         "cube 11 5000 gcbc",
         "reacher 33 5000 qantara",
     ]
+
+
+def _fake_qantara(tmp_path):
+    """A `qantara` that records its arguments and makes the files the script reads."""
+    log, fake = tmp_path / "calls.txt", tmp_path / "qantara"
+    fake.write_text(
+        f'echo "$*" >> {log}\n'
+        'cmd=$1; shift; out=""; prev=""\n'
+        'for a in "$@"; do [ "$prev" = --out ] && out=$a; prev=$a; done\n'
+        "case $cmd in\n"
+        '  collect|eval) touch "$out" ;;\n'
+        '  train) mkdir -p "$out"; echo step > "$out/metrics.csv"; echo "{}" ;;\n'
+        "esac\n"
+    )
+    fake.chmod(0o755)
+    return log, fake
+
+
+def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(tmp_path):
+    log, fake = _fake_qantara(tmp_path)
+    env = {
+        **os.environ,
+        "QANTARA": str(fake),
+        "DATA": str(tmp_path / "data"),
+        "RESULTS": str(tmp_path / "results"),
+        "RUNS": str(tmp_path / "runs"),
+        "VARIANT": "ep2000",
+        "TRAIN_EPISODES": "2000",
+        "STEPS": "10000",
+        "TRAIN_ARGS": "--objective.w_state 1",
+    }
+    script = ROOT / "benchmarks" / "reacher_variant.sh"
+    subprocess.run(["bash", str(script), "22", "33"], env=env, check=True)
+    calls = log.read_text().splitlines()
+    collects = [c for c in calls if c.startswith("collect")]
+    assert len(collects) == 2  # its own 2000-episode training set, and the validation starts
+    assert "--episodes 2000" in collects[0] and "reacher-cpu-ep2000.h5" in collects[0]
+    assert "--seed 778" in collects[1] and "--policy random" in collects[1]
+    trains = [c for c in calls if c.startswith("train")]
+    assert len(trains) == 2 and all("--objective.w_state 1" in c for c in trains)
+    assert all("--steps 10000" in c and "reacher-cpu-ep2000.h5" in c for c in trains)
+    scores = [c for c in calls if c.startswith("eval")]
+    # each seed: the shipped checkpoint, then the variant's export, on the 778 starts only
+    assert len(scores) == 4 and all("reacher-val778.h5" in c for c in scores)
+    assert "reacher-ep2000-cpu-s33" in scores[3]
+    assert any("step_0010000" in c for c in calls if c.startswith("export"))
+    # run again: nothing is collected or scored twice
+    log.write_text("")
+    subprocess.run(["bash", str(script), "22", "33"], env=env, check=True)
+    again = log.read_text().splitlines()
+    assert not [c for c in again if c.startswith(("collect", "eval"))]
+
+
+def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
+    log, fake = _fake_qantara(tmp_path)
+    env = {
+        **os.environ,
+        "QANTARA": str(fake),
+        "DATA": str(tmp_path / "data"),
+        "RESULTS": str(tmp_path / "results"),
+        "RUNS": str(tmp_path / "runs"),
+        "LR": "3e-4",
+    }
+    subprocess.run(["bash", str(ROOT / "benchmarks" / "reacher_lr.sh")], env=env, check=True)
+    calls = log.read_text().splitlines()
+    (train,) = [c for c in calls if c.startswith("train")]
+    assert "--train.lr 3e-4" in train and "--seed 22" in train and "reacher-cpu.h5" in train
+    assert (tmp_path / "results" / "validation" / "reacher-lr3e-4-cpu-s22-train.json").exists()
