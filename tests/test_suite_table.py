@@ -93,7 +93,8 @@ def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
 
 
 def _fake_qantara(tmp_path):
-    """A `qantara` that records its arguments and makes the files the script reads."""
+    """A `qantara` that records its arguments and makes the files the script reads, and
+    the environment that points a script at it and at folders under tmp_path."""
     log, fake = tmp_path / "calls.txt", tmp_path / "qantara"
     fake.write_text(
         f'echo "$*" >> {log}\n'
@@ -105,17 +106,20 @@ def _fake_qantara(tmp_path):
         "esac\n"
     )
     fake.chmod(0o755)
-    return log, fake
-
-
-def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(tmp_path):
-    log, fake = _fake_qantara(tmp_path)
     env = {
         **os.environ,
         "QANTARA": str(fake),
         "DATA": str(tmp_path / "data"),
         "RESULTS": str(tmp_path / "results"),
         "RUNS": str(tmp_path / "runs"),
+    }
+    return log, env
+
+
+def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(tmp_path):
+    log, env = _fake_qantara(tmp_path)
+    env = {
+        **env,
         "VARIANT": "ep2000",
         "TRAIN_EPISODES": "2000",
         "STEPS": "10000",
@@ -144,15 +148,8 @@ def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(
 
 
 def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
-    log, fake = _fake_qantara(tmp_path)
-    env = {
-        **os.environ,
-        "QANTARA": str(fake),
-        "DATA": str(tmp_path / "data"),
-        "RESULTS": str(tmp_path / "results"),
-        "RUNS": str(tmp_path / "runs"),
-        "LR": "3e-4",
-    }
+    log, env = _fake_qantara(tmp_path)
+    env["LR"] = "3e-4"
     subprocess.run(["bash", str(ROOT / "benchmarks" / "reacher_lr.sh")], env=env, check=True)
     calls = log.read_text().splitlines()
     (train,) = [c for c in calls if c.startswith("train")]
