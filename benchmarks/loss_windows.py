@@ -18,9 +18,11 @@ from _timing import write_result  # noqa: E402
 
 
 def window_means(path: Path, column: str, windows: list[tuple[int, int]]) -> dict:
-    """{"LO:HI": mean of `column` over logged rows with LO < step <= HI}."""
+    """{"LO:HI": mean of `column` over logged rows with LO < step <= HI}.
+
+    A run without that term (a baseline's `loss_a`) leaves its cells empty: None."""
     with open(path, newline="") as f:
-        rows = [(int(float(r["step"])), float(r[column])) for r in csv.DictReader(f)]
+        rows = [(int(float(r["step"])), float(r[column])) for r in csv.DictReader(f) if r[column]]
     out = {}
     for lo, hi in windows:
         vals = [v for s, v in rows if lo < s <= hi]

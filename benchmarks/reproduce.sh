@@ -86,6 +86,10 @@ $P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s22" --data "$D/r
   --episodes $EPISODES --out "$R/model-vs-planner-reacher-s22.json"
 $P benchmarks/loss_windows.py --suite "$R/suite" --column sigreg --windows 1500:2500 4500:5000 \
   --out "$R/loss-windows.json"
+for col in loss_z loss_a; do  # the weighted terms beside it (x3 state, x1 action, x0.09 SIGReg)
+  $P benchmarks/loss_windows.py --suite "$R/suite" --column $col --windows 4500:5000 \
+    --out "$R/loss-windows-$col.json"
+done
 XC=$RUNS/experiments/checkpoints
 TRAIN_POLICY=expert RUNS="$RUNS/experiments" CHECKPOINTS="$XC" \
   bash benchmarks/suite_run.sh reacher 11 "$STEPS"

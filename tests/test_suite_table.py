@@ -155,3 +155,13 @@ def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
     (train,) = [c for c in calls if c.startswith("train")]
     assert "--train.lr 3e-4" in train and "--seed 22" in train and "reacher-cpu.h5" in train
     assert (tmp_path / "results" / "validation" / "reacher-lr3e-4-cpu-s22-train.json").exists()
+
+
+def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):
+    spec = importlib.util.spec_from_file_location("lw", ROOT / "benchmarks" / "loss_windows.py")
+    lw = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lw)
+    csv = tmp_path / "m.csv"
+    csv.write_text("step,loss_z,loss_a\n10,1.0,\n20,3.0,\n30,5.0,\n")
+    assert lw.window_means(csv, "loss_z", [(10, 30), (0, 10)]) == {"10:30": 4.0, "0:10": 1.0}
+    assert lw.window_means(csv, "loss_a", [(0, 30)]) == {"0:30": None}
