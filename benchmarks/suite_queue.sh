@@ -7,9 +7,12 @@
 #
 # A cell is ENV:SEED[:MODEL]; STEPS (default 5000) and suite_run.sh's variables pass through.
 # RUN_CELL replaces the command a cell runs (the tests use it to record the order).
+# To stop after the cell now running, create the file STOP_FILE (default runs/suite-queue.stop):
+# the queue checks it before each cell, removes it and exits, so nothing is cut off half-way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 R=${RESULTS:-results}
+stop=${STOP_FILE:-runs/suite-queue.stop}
 for cell in "$@"; do
   IFS=: read -r env seed model <<< "$cell"
   model=${model:-qantara}
@@ -19,6 +22,11 @@ for cell in "$@"; do
   if [ -f "$out" ]; then
     echo "skip $cell: $out exists" >&2
     continue
+  fi
+  if [ -f "$stop" ]; then
+    rm -f "$stop"
+    echo "stop before $cell: $stop was present (removed it)" >&2
+    exit 0
   fi
   echo "run $cell ($(date -u +%H:%M))" >&2
   ${RUN_CELL:-bash benchmarks/suite_run.sh} "$env" "$seed" "${STEPS:-5000}" "$model"

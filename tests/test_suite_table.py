@@ -92,6 +92,25 @@ def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
     ]
 
 
+def test_queue_stops_before_the_next_cell_when_the_stop_file_appears(tmp_path):
+    (tmp_path / "suite").mkdir()
+    log, record, stop = tmp_path / "ran.txt", tmp_path / "record.sh", tmp_path / "stop"
+    record.write_text(f'echo "$*" >> {log}\ntouch {stop}\n')  # asked to stop during cell 1
+    env = {
+        **os.environ,
+        "RESULTS": str(tmp_path),
+        "RUN_CELL": f"bash {record}",
+        "STOP_FILE": str(stop),
+    }
+    subprocess.run(
+        ["bash", str(ROOT / "benchmarks" / "suite_queue.sh"), "tworoom:22", "cube:11:lewm"],
+        env=env,
+        check=True,
+    )
+    assert log.read_text().splitlines() == ["tworoom 22 5000 qantara"]
+    assert not stop.exists()  # removed, so the next queue runs
+
+
 def _fake_qantara(tmp_path):
     """A `qantara` that records its arguments and makes the files the script reads, and
     the environment that points a script at it and at folders under tmp_path."""
