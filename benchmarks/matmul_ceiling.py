@@ -1,0 +1,88 @@
+"""What this machine's matrix multiply reaches: the ceiling for any GFLOP/s target.
+
+Issue 19 asks the paper predictor's training step for >= 200 GFLOP/s in fp32. Whether
+that is possible depends on the CPU (AVX2 / AVX-512 / AMX) and on the shapes: the paper
+predictor is 192 wide, so most of its matmuls have one side of 192, which runs far below
+a large square matmul. This times both, fp32 and bf16, at the thread count the training
+uses, so a measured step rate can be read against what the machine can do at all.
+
+    python benchmarks/matmul_ceiling.py --out results/matmul-ceiling.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import median_seconds, write_result  # noqa: E402
+
+# (name, m, k, n): a large square product, then the paper predictor's forward matmuls
+# at B = 128 clips x 5 modes x 8 tokens = 5120 rows (width 192, 16 x 64 heads, MLP 2048)
+PAPER_ROWS = 5120
+SHAPES = (
+    ("square_2048", 2048, 2048, 2048),
+    ("qkv_192_to_3072", PAPER_ROWS, 192, 3072),
+    ("attn_out_1024_to_192", PAPER_ROWS, 1024, 192),
+    ("mlp_up_192_to_2048", PAPER_ROWS, 192, 2048),
+    ("mlp_down_2048_to_192", PAPER_ROWS, 2048, 192),
+)
+FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
+
+
+def cpu_flags() -> list[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return []
+    words = set(next((ln for ln in text.splitlines() if ln.startswith("flags")), "").split())
+    return [f for f in FLAGS if f in words]
+
+
+def time_matmul(m: int, k: int, n: int, dtype: torch.dtype, repeats: int) -> dict:
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(m, k, generator=g).to(dtype)
+    b = torch.randn(k, n, generator=g).to(dtype)
+    out = torch.empty(m, n, dtype=dtype)
+    sec = median_seconds(lambda: torch.mm(a, b, out=out), repeats=repeats, warmup=2)
+    gflop = 2 * m * k * n / 1e9
+    return {"ms": sec * 1e3, "gflop": gflop, "gflop_per_s": gflop / sec}
+
+
+def measure(shapes, repeats: int) -> dict:
+    rows = {}
+    for name, m, k, n in shapes:
+        rows[name] = {"m": m, "k": k, "n": n}
+        for label, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+            rows[name][label] = time_matmul(m, k, n, dtype, repeats)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="results/matmul-ceiling.json")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=2, help="torch threads (training uses 2)")
+    ap.add_argument("--scale", type=float, default=1.0, help="shrink every size (tests)")
+    args = ap.parse_args()
+    if not 0 < args.scale <= 1:
+        ap.error(f"--scale must be in (0, 1], got {args.scale}")
+    torch.set_num_threads(args.threads)
+    shapes = [(nm, *(max(1, int(d * args.scale)) for d in dims)) for nm, *dims in SHAPES]
+    command = "python benchmarks/matmul_ceiling.py " + " ".join(sys.argv[1:])
+    write_result(
+        args.out,
+        {
+            "command": command.strip(),
+            "torch_threads": torch.get_num_threads(),
+            "cpu_flags": cpu_flags(),
+            "shapes": measure(shapes, args.repeats),
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()
