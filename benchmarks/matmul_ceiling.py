@@ -4,7 +4,8 @@ Issue 19 asks the paper predictor's training step for >= 200 GFLOP/s in fp32. Wh
 that is possible depends on the CPU (AVX2 / AVX-512 / AMX) and on the shapes: the paper
 predictor is 192 wide, so most of its matmuls have one side of 192, which runs far below
 a large square matmul. This times both, fp32 and bf16, at the thread count the training
-uses, so a measured step rate can be read against what the machine can do at all.
+uses, and then the paper predictor's forward + backward itself (`train_throughput.py`'s
+measurement) in the same run, so its rate reads against what this machine can do at all.
 
     python benchmarks/matmul_ceiling.py --out results/matmul-ceiling.json
 """
@@ -61,27 +62,46 @@ def measure(shapes, repeats: int) -> dict:
     return rows
 
 
+def predictor_against_ceiling(shapes: dict, repeats: int) -> dict:
+    """The paper predictor's training step in both precisions, each as a share of the best
+    matmul rate measured above in the same precision."""
+    from train_throughput import paper_predictor
+
+    out = {}
+    for precision in ("fp32", "bf16"):
+        row = paper_predictor(precision, repeats)
+        best = max(shape[precision]["gflop_per_s"] for shape in shapes.values())
+        out[precision] = {**row, "share_of_best_matmul": row["gflop_per_s"] / best}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/matmul-ceiling.json")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--threads", type=int, default=2, help="torch threads (training uses 2)")
     ap.add_argument("--scale", type=float, default=1.0, help="shrink every size (tests)")
+    ap.add_argument(
+        "--predictor-repeats",
+        type=int,
+        default=3,
+        help="repeats of the paper predictor's fwd+bwd (~5-10 s each); 0 leaves it out",
+    )
     args = ap.parse_args()
     if not 0 < args.scale <= 1:
         ap.error(f"--scale must be in (0, 1], got {args.scale}")
     torch.set_num_threads(args.threads)
     shapes = [(nm, *(max(1, int(d * args.scale)) for d in dims)) for nm, *dims in SHAPES]
     command = "python benchmarks/matmul_ceiling.py " + " ".join(sys.argv[1:])
-    write_result(
-        args.out,
-        {
-            "command": command.strip(),
-            "torch_threads": torch.get_num_threads(),
-            "cpu_flags": cpu_flags(),
-            "shapes": measure(shapes, args.repeats),
-        },
-    )
+    doc = {
+        "command": command.strip(),
+        "torch_threads": torch.get_num_threads(),
+        "cpu_flags": cpu_flags(),
+        "shapes": measure(shapes, args.repeats),
+    }
+    if args.predictor_repeats > 0:
+        doc["paper_predictor"] = predictor_against_ceiling(doc["shapes"], args.predictor_repeats)
+    write_result(args.out, doc)
 
 
 if __name__ == "__main__":

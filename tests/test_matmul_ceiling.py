@@ -14,12 +14,13 @@ SCRIPT = ROOT / "benchmarks" / "matmul_ceiling.py"
 def test_every_shape_is_timed_in_fp32_and_bf16_with_its_flops(tmp_path):
     out = tmp_path / "ceiling.json"
     args = ["--out", str(out), "--scale", "0.02", "--repeats", "1", "--threads", "1"]
+    args += ["--predictor-repeats", "0"]  # the paper predictor is too large for a test
     subprocess.run([sys.executable, str(SCRIPT), *args], check=True, capture_output=True)
     doc = json.loads(out.read_text())
     assert doc["torch_threads"] == 1 and "provenance" in doc
     known = {"avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"}
     assert set(doc["cpu_flags"]) <= known
-    assert len(doc["shapes"]) == 5
+    assert len(doc["shapes"]) == 5 and "paper_predictor" not in doc
     for row in doc["shapes"].values():
         for precision in ("fp32", "bf16"):
             t = row[precision]
