@@ -2,10 +2,11 @@
 
 Issue 19 asks the paper predictor's training step for >= 200 GFLOP/s in fp32. Whether
 that is possible depends on the CPU (AVX2 / AVX-512 / AMX) and on the shapes: the paper
-predictor is 192 wide, so most of its matmuls have one side of 192, which runs far below
-a large square matmul. This times both, fp32 and bf16, at the thread count the training
-uses, and then the paper predictor's forward + backward itself (`train_throughput.py`'s
-measurement) in the same run, so its rate reads against what this machine can do at all.
+predictor is 192 wide, so most of its matmuls have one side of 192, which may run below
+a large square matmul. This times both in fp32 (and in bf16 where the CPU has bf16
+units) at the thread count the training uses, then the paper predictor's forward +
+backward itself (`train_throughput.py`'s measurement) in the same run, so that its rate
+reads against what this machine can do at all.
 
     python benchmarks/matmul_ceiling.py --out results/matmul-ceiling.json
 """
@@ -53,22 +54,33 @@ def time_matmul(m: int, k: int, n: int, dtype: torch.dtype, repeats: int) -> dic
     return {"ms": sec * 1e3, "gflop": gflop, "gflop_per_s": gflop / sec}
 
 
-def measure(shapes, repeats: int) -> dict:
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
+
+
+def precisions(flags: list[str], force_bf16: bool) -> list[str]:
+    """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
+    them (an AVX2-only host) a bf16 matmul ran at 1.3 GFLOP/s against fp32's 112 at 512^3,
+    so timing it at the paper's sizes takes many minutes and says only that."""
+    has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
+    return ["fp32", "bf16"] if has_units else ["fp32"]
+
+
+def measure(shapes, labels: list[str], repeats: int) -> dict:
     rows = {}
     for name, m, k, n in shapes:
         rows[name] = {"m": m, "k": k, "n": n}
-        for label, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
-            rows[name][label] = time_matmul(m, k, n, dtype, repeats)
+        for label in labels:
+            rows[name][label] = time_matmul(m, k, n, DTYPES[label], repeats)
     return rows
 
 
-def predictor_against_ceiling(shapes: dict, repeats: int) -> dict:
+def predictor_against_ceiling(shapes: dict, labels: list[str], repeats: int) -> dict:
     """The paper predictor's training step in both precisions, each as a share of the best
     matmul rate measured above in the same precision."""
     from train_throughput import paper_predictor
 
     out = {}
-    for precision in ("fp32", "bf16"):
+    for precision in labels:
         row = paper_predictor(precision, repeats)
         best = max(shape[precision]["gflop_per_s"] for shape in shapes.values())
         out[precision] = {**row, "share_of_best_matmul": row["gflop_per_s"] / best}
@@ -81,6 +93,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--threads", type=int, default=2, help="torch threads (training uses 2)")
     ap.add_argument("--scale", type=float, default=1.0, help="shrink every size (tests)")
+    ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     ap.add_argument(
         "--predictor-repeats",
         type=int,
@@ -93,14 +106,19 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     shapes = [(nm, *(max(1, int(d * args.scale)) for d in dims)) for nm, *dims in SHAPES]
     command = "python benchmarks/matmul_ceiling.py " + " ".join(sys.argv[1:])
+    flags = cpu_flags()
+    labels = precisions(flags, args.bf16)
     doc = {
         "command": command.strip(),
         "torch_threads": torch.get_num_threads(),
-        "cpu_flags": cpu_flags(),
-        "shapes": measure(shapes, args.repeats),
+        "cpu_flags": flags,
+        "precisions": labels,
+        "shapes": measure(shapes, labels, args.repeats),
     }
     if args.predictor_repeats > 0:
-        doc["paper_predictor"] = predictor_against_ceiling(doc["shapes"], args.predictor_repeats)
+        doc["paper_predictor"] = predictor_against_ceiling(
+            doc["shapes"], labels, args.predictor_repeats
+        )
     write_result(args.out, doc)
 
 

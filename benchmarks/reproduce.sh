@@ -133,6 +133,8 @@ $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2
   --out "$R/rows-per-call.json"
 $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
 $P benchmarks/train_throughput.py --baseline 86e8a84 --repeats $REPEATS --out "$R/train-throughput.json"
+# what this CPU's fp32 matmul reaches at the paper predictor's shapes, beside that step
+$P benchmarks/matmul_ceiling.py --out "$R/matmul-ceiling.json"
 # a trained run's step (weights, optimiser state, data) against random weights, denormals
 $P benchmarks/trained_step.py --run "$RUNS/experiments/reacher-lr3e-4-cpu-s22" \
   --data "$D/reacher-cpu.h5" --rounds $REPEATS_SHORT --logged "$R/suite" --out "$R/trained-step.json"

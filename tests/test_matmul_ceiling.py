@@ -1,5 +1,6 @@
 """benchmarks/matmul_ceiling.py: every shape timed in both precisions, flops counted right."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -14,7 +15,7 @@ SCRIPT = ROOT / "benchmarks" / "matmul_ceiling.py"
 def test_every_shape_is_timed_in_fp32_and_bf16_with_its_flops(tmp_path):
     out = tmp_path / "ceiling.json"
     args = ["--out", str(out), "--scale", "0.02", "--repeats", "1", "--threads", "1"]
-    args += ["--predictor-repeats", "0"]  # the paper predictor is too large for a test
+    args += ["--predictor-repeats", "0", "--bf16"]  # the paper predictor is too large here
     subprocess.run([sys.executable, str(SCRIPT), *args], check=True, capture_output=True)
     doc = json.loads(out.read_text())
     assert doc["torch_threads"] == 1 and "provenance" in doc
@@ -26,6 +27,16 @@ def test_every_shape_is_timed_in_fp32_and_bf16_with_its_flops(tmp_path):
             t = row[precision]
             assert t["gflop"] == 2 * row["m"] * row["k"] * row["n"] / 1e9
             assert t["ms"] > 0 and t["gflop_per_s"] == pytest.approx(t["gflop"] / (t["ms"] / 1e3))
+
+
+def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
+    spec = importlib.util.spec_from_file_location("mc", SCRIPT)
+    mc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mc)
+    assert mc.precisions(["avx2", "fma"], force_bf16=False) == ["fp32"]
+    assert mc.precisions(["avx2", "amx_bf16"], force_bf16=False) == ["fp32", "bf16"]
+    assert mc.precisions(["avx512f", "avx512_bf16"], force_bf16=False) == ["fp32", "bf16"]
+    assert mc.precisions([], force_bf16=True) == ["fp32", "bf16"]
 
 
 def test_a_bad_scale_is_refused_naming_it(tmp_path):
