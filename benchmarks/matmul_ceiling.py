@@ -59,8 +59,9 @@ DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 def precisions(flags: list[str], force_bf16: bool) -> list[str]:
     """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
-    them (an AVX2-only host) a bf16 matmul ran at 1.3 GFLOP/s against fp32's 112 at 512^3,
-    so timing it at the paper's sizes takes many minutes and says only that."""
+    them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
+    (`bf16_probe_512` in the result), so timing it at the paper's sizes takes many minutes
+    and says only that."""
     has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
     return ["fp32", "bf16"] if has_units else ["fp32"]
 
@@ -115,6 +116,11 @@ def main() -> None:
         "precisions": labels,
         "shapes": measure(shapes, labels, args.repeats),
     }
+    if "bf16" not in labels:  # why it is left out: one small product in each precision
+        doc["bf16_probe_512"] = {
+            label: time_matmul(*(max(1, int(512 * args.scale)),) * 3, DTYPES[label], 1)
+            for label in ("fp32", "bf16")
+        }
     if args.predictor_repeats > 0:
         doc["paper_predictor"] = predictor_against_ceiling(
             doc["shapes"], labels, args.predictor_repeats

@@ -29,6 +29,19 @@ def test_every_shape_is_timed_in_fp32_and_bf16_with_its_flops(tmp_path):
             assert t["ms"] > 0 and t["gflop_per_s"] == pytest.approx(t["gflop"] / (t["ms"] / 1e3))
 
 
+def test_without_bf16_units_a_small_probe_says_why(tmp_path):
+    out = tmp_path / "c.json"
+    args = ["--out", str(out), "--scale", "0.02", "--repeats", "1", "--threads", "1"]
+    args += ["--predictor-repeats", "0"]
+    subprocess.run([sys.executable, str(SCRIPT), *args], check=True, capture_output=True)
+    doc = json.loads(out.read_text())
+    if "bf16" in doc["precisions"]:
+        assert "bf16_probe_512" not in doc
+    else:
+        assert set(doc["bf16_probe_512"]) == {"fp32", "bf16"}
+        assert all("bf16" not in row for row in doc["shapes"].values())
+
+
 def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
     spec = importlib.util.spec_from_file_location("mc", SCRIPT)
     mc = importlib.util.module_from_spec(spec)
