@@ -1,4 +1,6 @@
+import importlib.util
 import os
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +15,15 @@ def tworoom_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "tworoom.h5"
     collect("tworoom", 40, path, seed=3, workers=1, max_steps=60, progress=False)
     return path
+
+
+def load_benchmark(name: str):
+    """A script under benchmarks/ imported as a module, so a test can call its functions."""
+    path = Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def tiny_config(model: str = "qantara"):

@@ -1,12 +1,13 @@
 """benchmarks/matmul_ceiling.py: every shape timed in both precisions, flops counted right."""
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from .conftest import load_benchmark
 
 ROOT = Path(__file__).parents[1]
 SCRIPT = ROOT / "benchmarks" / "matmul_ceiling.py"
@@ -43,9 +44,7 @@ def test_without_bf16_units_a_small_probe_says_why(tmp_path):
 
 
 def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
-    spec = importlib.util.spec_from_file_location("mc", SCRIPT)
-    mc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mc)
+    mc = load_benchmark("matmul_ceiling")
     assert mc.precisions(["avx2", "fma"], force_bf16=False) == ["fp32"]
     assert mc.precisions(["avx2", "amx_bf16"], force_bf16=False) == ["fp32", "bf16"]
     assert mc.precisions(["avx512f", "avx512_bf16"], force_bf16=False) == ["fp32", "bf16"]

@@ -1,6 +1,5 @@
 """benchmarks/suite_table.py: cells over training seeds, baselines beside, wall times."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -8,15 +7,13 @@ from pathlib import Path
 
 import pytest
 
+from .conftest import load_benchmark
+
 ROOT = Path(__file__).parents[1]
 
 
 def _table():
-    path = ROOT / "benchmarks" / "suite_table.py"
-    spec = importlib.util.spec_from_file_location("suite_table", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("suite_table")
 
 
 def _cell(rate, wall):
@@ -177,9 +174,7 @@ def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
 
 
 def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):
-    spec = importlib.util.spec_from_file_location("lw", ROOT / "benchmarks" / "loss_windows.py")
-    lw = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(lw)
+    lw = load_benchmark("loss_windows")
     csv = tmp_path / "m.csv"
     csv.write_text("step,loss_z,loss_a\n10,1.0,\n20,3.0,\n30,5.0,\n")
     assert lw.window_means(csv, "loss_z", [(10, 30), (0, 10)]) == {"10:30": 4.0, "0:10": 1.0}
