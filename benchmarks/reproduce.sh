@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 25 hours in all; each step can be run on its own. Safe to run again: every
+# About 26.5 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -52,7 +52,7 @@ for model in lewm gcbc; do
 done
 # "ENV SEED [MODEL]": the cells shipped with float16 predictors (the baselines ship seed 11
 # only: their other seeds' exports land in $C too but are not committed)
-NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm" "pusht 11 lewm" "reacher 22 lewm" "reacher 33 lewm" "pusht 22 gcbc" "reacher 22 gcbc" "reacher 33 gcbc" "tworoom 22 lewm" "tworoom 33 lewm" "tworoom 22 gcbc" "tworoom 33 gcbc" "pusht 22 lewm" "pusht 33 lewm" "pusht 33 gcbc" "cube 11 lewm" "cube 22 gcbc" "cube 22 lewm" "cube 33 lewm")
+NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm" "pusht 11 lewm" "reacher 22 lewm" "reacher 33 lewm" "pusht 22 gcbc" "reacher 22 gcbc" "reacher 33 gcbc" "tworoom 22 lewm" "tworoom 33 lewm" "tworoom 22 gcbc" "tworoom 33 gcbc" "pusht 22 lewm" "pusht 33 lewm" "pusht 33 gcbc" "cube 11 lewm" "cube 22 gcbc" "cube 22 lewm" "cube 33 lewm" "cube 33 gcbc")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
   bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
