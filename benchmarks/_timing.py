@@ -1,5 +1,5 @@
 """Shared benchmark helpers: timing (warm-up, then the median of repeats: machines are
-noisy) and writing a result file."""
+noisy), which precisions this CPU is worth timing in, and writing a result file."""
 
 from __future__ import annotations
 
@@ -10,6 +10,27 @@ from pathlib import Path
 
 from qantara import atomic
 from qantara.provenance import provenance
+
+CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
+
+
+def cpu_flags() -> list[str]:
+    """The CPU's vector and matrix-unit flags that decide which precisions are worth timing."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return []
+    words = set(next((ln for ln in text.splitlines() if ln.startswith("flags")), "").split())
+    return [f for f in CPU_FLAGS if f in words]
+
+
+def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
+    """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
+    them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
+    (`bf16_probe_512` in results/matmul-ceiling.json), so timing it at the paper's sizes
+    takes many minutes and says only that."""
+    has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
+    return ["fp32", "bf16"] if has_units else ["fp32"]
 
 
 def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:

@@ -7,7 +7,11 @@ curves (bf16 vs fp32 at the same seed, against fp32 seed 22 vs seed 11), and dra
 three curves in one plot.
 
     python benchmarks/bf16_training.py --data data/tworoom-cpu.h5 [--steps 300]
-        [--out results/bf16-training.json]
+        [--out results/bf16-training.json] [--bf16]
+
+On a CPU without bf16 matrix units it refuses to start (`--bf16` runs it anyway): there
+bf16 is emulated two orders of magnitude slower than fp32, so the run would take hours
+and its answer to "is it faster" is known.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import configured, parse_args, write_result  # noqa: E402
+from _timing import configured, cpu_flags, parse_args, precisions, write_result  # noqa: E402
 
 from qantara.train.loop import train  # noqa: E402
 
@@ -53,7 +57,14 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--out", default="results/bf16-training.json")
     ap.add_argument("--plot", default="results/bf16-training.png")
+    ap.add_argument("--bf16", action="store_true", help="run even without bf16 units")
     args = parse_args(ap)
+    flags = cpu_flags()
+    if "bf16" not in precisions(flags, args.bf16):
+        ap.error(
+            f"this CPU has no bf16 matrix units (flags: {' '.join(flags) or 'none found'}), "
+            "so bf16 would run emulated, ~100x slower than fp32; --bf16 runs it anyway"
+        )
     with tempfile.TemporaryDirectory() as tmp:
         runs = {
             name: run(args.data, args.steps, seed, prec, Path(tmp) / name)

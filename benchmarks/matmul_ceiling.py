@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import median_seconds, write_result  # noqa: E402
+from _timing import cpu_flags, median_seconds, precisions, write_result  # noqa: E402
 
 # (name, m, k, n): a large square product, then the paper predictor's forward matmuls
 # at B = 128 clips x 5 modes x 8 tokens = 5120 rows (width 192, 16 x 64 heads, MLP 2048)
@@ -32,16 +32,6 @@ SHAPES = (
     ("mlp_up_192_to_2048", PAPER_ROWS, 192, 2048),
     ("mlp_down_2048_to_192", PAPER_ROWS, 2048, 192),
 )
-FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
-
-
-def cpu_flags() -> list[str]:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return []
-    words = set(next((ln for ln in text.splitlines() if ln.startswith("flags")), "").split())
-    return [f for f in FLAGS if f in words]
 
 
 def time_matmul(m: int, k: int, n: int, dtype: torch.dtype, repeats: int) -> dict:
@@ -55,15 +45,6 @@ def time_matmul(m: int, k: int, n: int, dtype: torch.dtype, repeats: int) -> dic
 
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
-
-
-def precisions(flags: list[str], force_bf16: bool) -> list[str]:
-    """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
-    them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
-    (`bf16_probe_512` in the result), so timing it at the paper's sizes takes many minutes
-    and says only that."""
-    has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
-    return ["fp32", "bf16"] if has_units else ["fp32"]
 
 
 def measure(shapes, labels: list[str], repeats: int) -> dict:

@@ -4,9 +4,11 @@ All variants run in the same process on the same random weights and inputs:
 full recompute in fp32 (the reference), the cached-context rollout in fp32 (the
 cache alone), and both with the predictor in bf16 (what `plan.precision=auto`
 picks on CUDA and on CPUs with AMX). Horizon 5, 300 candidates, the preset's K;
-`--episodes` sets how many episodes are planned in lockstep.
+`--episodes` sets how many episodes are planned in lockstep. The bf16 rows are left out
+on a CPU without bf16 matrix units (`--bf16` forces them), where bf16 is emulated two
+orders of magnitude slower and `auto` never picks it.
 
-    python benchmarks/planning.py [--presets cpu paper] [--episodes 1 10] [--out ...]
+    python benchmarks/planning.py [--presets cpu paper] [--episodes 1 10] [--out ...] [--bf16]
 """
 
 from __future__ import annotations
@@ -19,7 +21,14 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import configured, median_seconds, parse_args, write_result  # noqa: E402
+from _timing import (  # noqa: E402
+    configured,
+    cpu_flags,
+    median_seconds,
+    parse_args,
+    precisions,
+    write_result,
+)
 
 from qantara.config import preset  # noqa: E402
 from qantara.infer.policy import PARADIGMS, inference_dtype, paradigm_class, predictor_in  # noqa: E402
@@ -55,10 +64,7 @@ def cem_iteration(name: str, episodes: int, precision: str):
     return call, pred, plan
 
 
-VARIANTS = (("full", "fp32"), ("cached", "fp32"), ("full", "bf16"), ("cached", "bf16"))
-
-
-def bench_preset(name: str, repeats: int, episodes: int) -> dict:
+def bench_preset(name: str, repeats: int, episodes: int, labels: list[str]) -> dict:
     model = random_model(name)
     cfg = model.cfg
     plan = cfg.plan
@@ -78,10 +84,11 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
         "state_steps": plan.state_steps,
         "action_steps": plan.action_steps,
     }
-    predictors = {p: predictor_in(model, inference_dtype(p)) for p in ("fp32", "bf16")}
+    predictors = {p: predictor_in(model, inference_dtype(p)) for p in labels}
+    variants = [(path, p) for p in labels for path in ("full", "cached")]
     for paradigm, (z, a) in (("cem", (z1, a1)), ("bc", (z2, a2)), ("video_inverse", (z2, a2))):
         row = {}
-        for path, precision in VARIANTS:
+        for path, precision in variants:
             p = PARADIGMS[paradigm](model, plan, path == "cached", predictors[precision])
             g = torch.Generator().manual_seed(0)
 
@@ -94,15 +101,16 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
             row[f"{path}_{precision}_ms"] = 1000 * median_seconds(call, reps)
         ref = row["full_fp32_ms"]
         row["speedup_cache_fp32"] = ref / row["cached_fp32_ms"]
-        row["speedup_cache_bf16"] = row["full_bf16_ms"] / row["cached_bf16_ms"]
-        row["speedup_bf16_cached_over_fp32_full"] = ref / row["cached_bf16_ms"]
+        if "bf16" in labels:
+            row["speedup_cache_bf16"] = row["full_bf16_ms"] / row["cached_bf16_ms"]
+            row["speedup_bf16_cached_over_fp32_full"] = ref / row["cached_bf16_ms"]
         key = "cem_iteration" if paradigm == "cem" else f"{paradigm}_call"
         out[key] = row
     # the LeWM baseline's CEM iteration (its own rollout: one call per horizon step, no K
     # steps, no cache), same candidates and horizon, beside Qantara's in this process
     lewm = random_model(name, "lewm")
     row = {}
-    for precision in ("fp32", "bf16"):
+    for precision in labels:
         p = paradigm_class("lewm", "cem")(
             lewm, plan, False, predictor_in(lewm, inference_dtype(precision))
         )
@@ -113,8 +121,9 @@ def bench_preset(name: str, repeats: int, episodes: int) -> dict:
                 p.tokens(z1, a1, goal, g)
 
         row[f"{precision}_ms"] = 1000 * median_seconds(call, repeats)
-    row["qantara_cached_bf16_over_lewm_bf16"] = (
-        out["cem_iteration"]["cached_bf16_ms"] / row["bf16_ms"]
+    last = labels[-1]  # bf16 where it is timed: what `auto` runs on such a machine
+    row[f"qantara_cached_{last}_over_lewm_{last}"] = (
+        out["cem_iteration"][f"cached_{last}_ms"] / row[f"{last}_ms"]
     )
     out["lewm_cem_iteration"] = row
     return out
@@ -126,13 +135,20 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--episodes", type=int, nargs="+", default=[1])
     ap.add_argument("--out", default="results/planning.json")
+    ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     args = parse_args(ap)
+    flags = cpu_flags()
+    labels = precisions(flags, args.bf16)
     doc = {
         "command": "python benchmarks/planning.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
         "device": "cpu",
         "amx": bool(getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()),
-        "results": [bench_preset(n, args.repeats, e) for n in args.presets for e in args.episodes],
+        "cpu_flags": flags,
+        "precisions": labels,
+        "results": [
+            bench_preset(n, args.repeats, e, labels) for n in args.presets for e in args.episodes
+        ],
     }
     write_result(args.out, doc)
 

@@ -2,7 +2,10 @@
 fp32 and bf16, this code against an earlier commit's, measured in one run.
 
     python benchmarks/train_throughput.py [--baseline 86e8a84] [--repeats 5]
-        [--out results/train-throughput.json]
+        [--out results/train-throughput.json] [--bf16]
+
+bf16 is timed only on a CPU with bf16 matrix units (`--bf16` forces it): elsewhere it
+is emulated two orders of magnitude slower than fp32 and the run takes hours.
 
 The earlier commit is checked out in a temporary git worktree and timed by this same
 file in `--worker` mode with that commit's package on the path, one process after the
@@ -28,7 +31,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import median_seconds  # noqa: E402
+from _timing import cpu_flags, median_seconds, precisions  # noqa: E402
 
 
 def _optimizer(model, cfg):
@@ -122,21 +125,21 @@ def paper_predictor(precision: str, repeats: int) -> dict:
     }
 
 
-def measure(repeats: int) -> dict:
+def measure(repeats: int, labels: list[str]) -> dict:
     import qantara
     from qantara.config import preset
 
     doc = {
         "package": str(Path(qantara.__file__).parent),
-        "cpu_preset_step": [full_step(p, repeats) for p in ("fp32", "bf16")],
-        "paper_predictor": [paper_predictor(p, max(3, repeats // 2)) for p in ("fp32", "bf16")],
+        "cpu_preset_step": [full_step(p, repeats) for p in labels],
+        "paper_predictor": [paper_predictor(p, max(3, repeats // 2)) for p in labels],
     }
     if preset("cpu").objective.w_decoder > 0:
         doc["cpu_preset_step_without_decoder"] = full_step("fp32", repeats, decoder=False)
     return doc
 
 
-def baseline(rev: str, repeats: int) -> dict:
+def baseline(rev: str, repeats: int, labels: list[str]) -> dict:
     """`measure` of commit `rev`, in a worktree, by this file in worker mode."""
     sha = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", rev], capture_output=True, text=True, check=True
@@ -151,6 +154,7 @@ def baseline(rev: str, repeats: int) -> dict:
         try:
             env = {**os.environ, "PYTHONPATH": str(tree / "src")}
             cmd = [sys.executable, __file__, "--worker", str(out), "--repeats", str(repeats)]
+            cmd += ["--precisions", *labels]
             subprocess.run(cmd, check=True, env=env, cwd=tmp)
             doc = json.loads(out.read_text())
         finally:
@@ -225,11 +229,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--baseline", default=None, help="a commit to time beside this code")
     ap.add_argument("--out", default="results/train-throughput.json")
+    ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--precisions", nargs="+", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:  # inside baseline(): this version's numbers only
-        Path(args.worker).write_text(json.dumps(measure(args.repeats)))
+        Path(args.worker).write_text(json.dumps(measure(args.repeats, args.precisions)))
         return
+    flags = cpu_flags()
+    labels = precisions(flags, args.bf16)
     sys.path.insert(0, str(ROOT / "src"))
     from _timing import write_result
 
@@ -237,10 +245,12 @@ def main() -> None:
         "command": "python benchmarks/train_throughput.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
+        "cpu_flags": flags,
+        "precisions": labels,
     }
     if args.baseline:
-        doc["before"] = baseline(args.baseline, args.repeats)
-    doc["after"] = measure(args.repeats)
+        doc["before"] = baseline(args.baseline, args.repeats, labels)
+    doc["after"] = measure(args.repeats, labels)
     doc["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if args.baseline:
         b, a = doc["before"], doc["after"]

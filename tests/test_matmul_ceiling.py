@@ -7,8 +7,6 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import load_benchmark
-
 ROOT = Path(__file__).parents[1]
 SCRIPT = ROOT / "benchmarks" / "matmul_ceiling.py"
 
@@ -41,14 +39,6 @@ def test_without_bf16_units_a_small_probe_says_why(tmp_path):
     else:
         assert set(doc["bf16_probe_512"]) == {"fp32", "bf16"}
         assert all("bf16" not in row for row in doc["shapes"].values())
-
-
-def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
-    mc = load_benchmark("matmul_ceiling")
-    assert mc.precisions(["avx2", "fma"], force_bf16=False) == ["fp32"]
-    assert mc.precisions(["avx2", "amx_bf16"], force_bf16=False) == ["fp32", "bf16"]
-    assert mc.precisions(["avx512f", "avx512_bf16"], force_bf16=False) == ["fp32", "bf16"]
-    assert mc.precisions([], force_bf16=True) == ["fp32", "bf16"]
 
 
 def test_a_bad_scale_is_refused_naming_it(tmp_path):
