@@ -6,11 +6,14 @@
     # SR of runs trained on datasets of several sizes (same collector seed, same steps)
     python benchmarks/learning_curve.py data --env tworoom --sizes 250 500 1000 \
         --steps 5000 --data data/tworoom-eval.h5 --out results/curve-tworoom-data.json
-    # a finished run stands in for its size (same preset and steps, checked), and the
-    # collector's policy can be named (e.g. Reacher's expert+random `mixed`)
+    # a finished run stands in for its size (same steps and loss weights, checked), and
+    # the collector's policy can be named (e.g. Reacher's expert+random `mixed`)
     python benchmarks/learning_curve.py data --env reacher --sizes 250 500 \
         --existing 1000=runs/reacher-cpu-s11 --data data/reacher-eval.h5 --paradigms cem \
         --out results/curve-reacher-data.json
+
+The data mode trains the env's `cpu` recipe (`preset("cpu", env=...)`, as `qantara train`
+picks from the data); any other argument is a config flag over it (`--objective.w_state 3`).
 
 Evaluation starts come from the evaluation dataset (another collector seed), never from
 the training data, and nothing here is tuned on them. A PNG is written beside the JSON.
@@ -39,9 +42,11 @@ def rates(ckpt, data, episodes: int, seeds: tuple[int, ...], paradigms) -> dict:
     return {**out, "eval_seconds": time.perf_counter() - t0, "checkpoint": str(ckpt)}
 
 
-def _existing(spec: str, steps: int) -> tuple[int, Path]:
-    """`N=RUN` -> (N, RUN), refusing a run trained for another number of steps."""
+def _existing(spec: str, steps: int, objective: dict) -> tuple[int, Path]:
+    """`N=RUN` -> (N, RUN), refusing a run trained for another number of steps or with other
+    loss weights than the curve's own runs."""
     from qantara import checkpoint
+    from qantara.config import WEIGHTS
 
     n, _, run = spec.partition("=")
     if not n.isdigit() or not run:
@@ -50,6 +55,10 @@ def _existing(spec: str, steps: int) -> tuple[int, Path]:
     trained = doc["config"]["train"]["steps"]
     if trained != steps or doc["step"] != steps:
         raise SystemExit(f"{run}: trained {doc['step']} of {trained} steps, the curve uses {steps}")
+    for w in WEIGHTS:
+        if doc["config"]["objective"][w] != objective[w]:
+            got, want = doc["config"]["objective"][w], objective[w]
+            raise SystemExit(f"{run}: trained with objective.{w} {got}, the curve uses {want}")
     return int(n), Path(run)
 
 
@@ -96,7 +105,9 @@ def main() -> None:
     ap.add_argument("--paradigms", nargs="*", default=PARADIGMS)
     ap.add_argument("--workdir", default="runs/curves")
     ap.add_argument("--out", required=True)
-    args = ap.parse_args()
+    args, flags = ap.parse_known_args()
+    if flags and args.mode != "data":
+        ap.error(f"unrecognized arguments: {' '.join(flags)} (config flags are for data mode)")
     seeds = tuple(range(args.eval_seeds))
     points = []
     if args.mode == "steps":
@@ -112,12 +123,15 @@ def main() -> None:
             print(points[-1], flush=True)
         x, title = "training_steps", f"{run.name}: SR against training steps"
     else:
-        from qantara.config import preset
+        from qantara.config import Config, preset
+        from qantara.config_cli import parse_flags
         from qantara.data.collect import collect
         from qantara.train.loop import train
 
+        recipe = parse_flags(preset("cpu", env=args.env), flags, "learning_curve.py data")
+        recipe = recipe.to_json()
         work = Path(args.workdir)
-        existing = dict(_existing(e, args.steps) for e in args.existing)
+        existing = dict(_existing(e, args.steps, recipe["objective"]) for e in args.existing)
         kw = {"policy": args.policy} if args.policy else {}
         tag = f"-{args.policy}" if args.policy else ""
         for n in sorted(set(args.sizes) | set(existing)):
@@ -127,7 +141,7 @@ def main() -> None:
                 data = work / f"{args.env}{tag}-{n}.h5"
                 if not data.exists():
                     collect(args.env, n, data, seed=1, workers=2, collector_kwargs=kw)
-                cfg = preset("cpu")
+                cfg = Config.from_json(recipe)
                 cfg.train.steps, cfg.train.seed = args.steps, args.seed
                 run = work / f"{args.env}{tag}-{n}-s{args.seed}"
                 t0 = time.perf_counter()

@@ -4,7 +4,12 @@
 # learning rate? The Reacher variant at another peak lr, scored on collector-seed-778 starts
 # (benchmarks/reacher_variant.sh says how).
 #
+# Measured at Reacher's recipe of the time (objective.w_state 3), so it keeps that weight and
+# compares with those cells (kept under runs/experiments/checkpoints, not shipped).
+#
 #   LR=3e-4 bash benchmarks/reacher_lr.sh 22 33      # train seeds; default 22
 set -euo pipefail
 LR=${LR:-3e-4}
-VARIANT=lr$LR TRAIN_ARGS="--train.lr $LR" exec bash "$(dirname "$0")/reacher_variant.sh" "$@"
+export BASE=${BASE:-${RUNS:-runs}/experiments/checkpoints/reacher-wstate3-cpu}
+VARIANT=lr$LR TRAIN_ARGS="--train.lr $LR --objective.w_state 3" \
+  exec bash "$(dirname "$0")/reacher_variant.sh" "$@"

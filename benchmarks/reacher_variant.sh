@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# Issue 14: what would lift Qantara's Reacher seeds 22 and 33 (CEM 27.3 / 28.0 where seed 11
-# reaches 72.7 and LeWM 75.3 on the same data)? Trains the suite's Reacher cell with one
-# change, VARIANT (a name) made by TRAIN_ARGS (extra `qantara train` flags), STEPS or
-# TRAIN_EPISODES, and scores it, and the shipped checkpoint of the same seed, with CEM on
-# starts of a third collector seed (778): the choice is made there, never on the evaluation
-# starts (collector seed 777).
+# Issue 14: what would lift Qantara's Reacher seeds 22 and 33 (CEM 27.3 / 28.0 at w_state 3
+# where seed 11 reached 72.7 and LeWM 75.3 on the same data)? Trains the suite's Reacher cell
+# with one change, VARIANT (a name) made by TRAIN_ARGS (extra `qantara train` flags), STEPS or
+# TRAIN_EPISODES, and scores it, and the recipe it is compared with (BASE-sSEED, by default
+# the shipped checkpoint of the same seed), with CEM on starts of a third collector seed
+# (778): the choice is made there, never on the evaluation starts (collector seed 777).
+# The w_state 1 variant, which became Reacher's recipe, was compared with the w_state 3 cells:
 #
-#   VARIANT=wstate1 TRAIN_ARGS="--objective.w_state 1" bash benchmarks/reacher_variant.sh 22 33
+#   BASE=runs/experiments/checkpoints/reacher-wstate3-cpu VARIANT=wstate1 \
+#     TRAIN_ARGS="--objective.w_state 1" bash benchmarks/reacher_variant.sh 22 33
 #   VARIANT=steps10k STEPS=10000 bash benchmarks/reacher_variant.sh 22 33
 #   VARIANT=ep2000 TRAIN_EPISODES=2000 bash benchmarks/reacher_variant.sh 22 33
 #
@@ -19,6 +21,7 @@ D=${DATA:-data}
 R=${RESULTS:-results}
 X=${RUNS:-runs}/experiments
 C=${CHECKPOINTS:-checkpoints}
+BASE=${BASE:-$C/reacher-cpu}   # BASE-sSEED is scored as $(basename BASE)-sSEED
 VARIANT=${VARIANT:?name the variant, e.g. VARIANT=wstate1}
 read -r -a EXTRA <<< "${TRAIN_ARGS:-}"
 STEPS=${STEPS:-5000}
@@ -41,7 +44,7 @@ score() {  # CHECKPOINT NAME: CEM on the validation starts, one eval seed
 }
 
 for SEED in "${@:-22}"; do
-  score "$C/reacher-cpu-s$SEED" "reacher-cpu-s$SEED"   # the suite's recipe, as shipped
+  score "$BASE-s$SEED" "$(basename "$BASE")-s$SEED"   # the recipe compared with
   NAME=reacher-$VARIANT-cpu-s$SEED
   RUN=$X/$NAME
   $Q train --data "$TRAIN" --preset cpu --steps "$STEPS" --seed "$SEED" "${EXTRA[@]}" \

@@ -43,27 +43,41 @@ mkdir -p "$D" "$R" "$RUNS"
 # and decoder in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \
   EPISODES SEEDS
+# Reacher's cells of its first recipe (objective.w_state 3, until 2026-12-18) are kept as an
+# experiment, named reacher-wstate3 (the Reacher analyses below read them); its suite cells
+# are made again at the end with the recipe they led to
+XR=$RUNS/experiments
+XC=$XR/checkpoints
+W3=(VARIANT=wstate3 "TRAIN_ARGS=--objective.w_state 3" RUNS="$XR" CHECKPOINTS="$XC")
 for cell in "tworoom 11" "reacher 11" "pusht 11" "cube 11" "tworoom 22"; do
-  # shellcheck disable=SC2086
-  FLOAT16="" bash benchmarks/suite_run.sh $cell $STEPS
+  read -r env seed <<< "$cell"
+  recipe=()
+  [ "$env" = reacher ] && recipe=("${W3[@]}")
+  FLOAT16="" env "${recipe[@]}" bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS"
 done
 for model in lewm gcbc; do
   FLOAT16="" bash benchmarks/suite_run.sh tworoom 11 "$STEPS" "$model"
 done
 # "ENV SEED [MODEL]": the cells shipped with float16 predictors (the baselines ship seed 11
 # only: their other seeds' exports land in $C too but are not committed)
-NEW_CELLS=("tworoom 33" "reacher 22" "reacher 33" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm" "pusht 11 lewm" "reacher 22 lewm" "reacher 33 lewm" "pusht 22 gcbc" "reacher 22 gcbc" "reacher 33 gcbc" "tworoom 22 lewm" "tworoom 33 lewm" "tworoom 22 gcbc" "tworoom 33 gcbc" "pusht 22 lewm" "pusht 33 lewm" "pusht 33 gcbc" "cube 11 lewm" "cube 22 gcbc" "cube 22 lewm" "cube 33 lewm" "cube 33 gcbc")
+NEW_CELLS=("tworoom 33" "reacher 22 wstate3" "reacher 33 wstate3" "pusht 11 gcbc" "pusht 22" "pusht 33" "cube 22" "cube 33" "cube 11 gcbc" "reacher 11 gcbc" "reacher 11 lewm" "pusht 11 lewm" "reacher 22 lewm" "reacher 33 lewm" "pusht 22 gcbc" "reacher 22 gcbc" "reacher 33 gcbc" "tworoom 22 lewm" "tworoom 33 lewm" "tworoom 22 gcbc" "tworoom 33 gcbc" "pusht 22 lewm" "pusht 33 lewm" "pusht 33 gcbc" "cube 11 lewm" "cube 22 gcbc" "cube 22 lewm" "cube 33 lewm" "cube 33 gcbc")
 for cell in "${NEW_CELLS[@]}"; do
   read -r env seed model <<< "$cell"
-  bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
+  if [ "$model" = wstate3 ]; then
+    env "${W3[@]}" bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS"
+  else
+    bash benchmarks/suite_run.sh "$env" "$seed" "$STEPS" "${model:-qantara}"
+  fi
 done
 $P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 # what float16 storage changes, per module, on one shipped checkpoint of each env and model
 # (the goal-blind paradigms only: CEM at its full budget takes minutes per module)
-$P benchmarks/export_precision.py --checkpoints "$C"/{tworoom,reacher,pusht,cube}-cpu-s11 \
+# (Reacher's: the w_state 3 checkpoint it was measured on, then named reacher-cpu-s11)
+$P benchmarks/export_precision.py --checkpoints "$C/tworoom-cpu-s11" "$XC/reacher-wstate3-cpu-s11" \
+  "$C"/{pusht,cube}-cpu-s11 \
   "$C"/tworoom-{lewm,gcbc}-cpu-s11 --paradigms bc video_inverse gcbc --threads 2 \
   --out "$R/export-precision.json"
-for env in tworoom reacher pusht cube; do
+for env in tworoom pusht cube; do  # Reacher's after its new cells, at the end
   $Q report "$RUNS/$env-cpu-s11" --eval "$R/suite/$env-cpu-s11.json" \
     --data "$D/$env-eval.h5" --out "$R/report-$env" --screenshot
   $Q rollouts --checkpoint "$C/$env-cpu-s11" --data "$D/$env-eval.h5" --out "$R/rollouts-$env.png"
@@ -74,15 +88,15 @@ done
 # run on expert data only (an experiment: kept out of checkpoints/ and of the suite table);
 # both on starts of a third collector seed (778), where the switch to `mixed` was decided
 # shellcheck disable=SC2086
-$P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+$P benchmarks/learning_curve.py steps --run "$XR/reacher-wstate3-cpu-s11" --data "$D/reacher-eval.h5" \
   --at $CURVE_AT --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-steps.json"
-$P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+$P benchmarks/model_vs_planner.py --checkpoint "$XC/reacher-wstate3-cpu-s11" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher.json"
 # seed 22, far below seed 11 with the same data and preset: the same two measurements
 # shellcheck disable=SC2086
-$P benchmarks/learning_curve.py steps --run "$RUNS/reacher-cpu-s22" --data "$D/reacher-eval.h5" \
+$P benchmarks/learning_curve.py steps --run "$XR/reacher-wstate3-cpu-s22" --data "$D/reacher-eval.h5" \
   --at $CURVE_LATE --paradigms cem --episodes $EPISODES --out "$R/curve-reacher-s22-steps.json"
-$P benchmarks/model_vs_planner.py --checkpoint "$C/reacher-cpu-s22" --data "$D/reacher-eval.h5" \
+$P benchmarks/model_vs_planner.py --checkpoint "$XC/reacher-wstate3-cpu-s22" --data "$D/reacher-eval.h5" \
   --episodes $EPISODES --out "$R/model-vs-planner-reacher-s22.json"
 $P benchmarks/loss_windows.py --suite "$R/suite" --column sigreg --windows 1500:2500 4500:5000 \
   --out "$R/loss-windows.json"
@@ -90,15 +104,14 @@ for col in loss_z loss_a; do  # the weighted terms beside it (x3 state, x1 actio
   $P benchmarks/loss_windows.py --suite "$R/suite" --column $col --windows 4500:5000 \
     --out "$R/loss-windows-$col.json"
 done
-XC=$RUNS/experiments/checkpoints
-TRAIN_POLICY=expert RUNS="$RUNS/experiments" CHECKPOINTS="$XC" \
+TRAIN_POLICY=expert TRAIN_ARGS="--objective.w_state 3" RUNS="$XR" CHECKPOINTS="$XC" \
   bash benchmarks/suite_run.sh reacher 11 "$STEPS"
 $P benchmarks/model_vs_planner.py --checkpoint "$XC/reacher-expert-cpu-s11" \
   --data "$D/reacher-eval.h5" --episodes $EPISODES --out "$R/model-vs-planner-reacher-expert.json"
 mkdir -p "$R/validation"
 $Q collect reacher --episodes "$VAL_EPISODES" --out "$D/reacher-val778.h5" --seed 778 \
   --policy random --results "$R/validation/reacher-collect-val778.json"
-for ck in "$C/reacher-cpu-s11" "$XC/reacher-expert-cpu-s11"; do
+for ck in "$XC/reacher-wstate3-cpu-s11" "$XC/reacher-expert-cpu-s11"; do
   $Q eval --checkpoint "$ck" --data "$D/reacher-val778.h5" --paradigm cem --episodes $EPISODES \
     --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$R/validation/$(basename "$ck")-val778.json"
 done
@@ -106,7 +119,7 @@ done
 # (collector seed 1, same steps), the shipped 1000-episode seed-11 checkpoint as the last point
 # shellcheck disable=SC2086
 $P benchmarks/learning_curve.py data --env reacher --policy mixed --sizes $CURVE_SIZES \
-  --steps "$STEPS" --existing "$TRAIN_EPISODES=$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" \
+  --objective.w_state 3 --steps "$STEPS" --existing "$TRAIN_EPISODES=$XC/reacher-wstate3-cpu-s11" --data "$D/reacher-eval.h5" \
   --paradigms cem --episodes $EPISODES --workdir "$RUNS/curves" --out "$R/curve-reacher-data.json"
 mkdir -p "$R/curve-reacher-data"  # their logged losses, kept beside the curve
 for n in $CURVE_SIZES; do
@@ -116,6 +129,13 @@ $P benchmarks/loss_windows.py --suite "$R/curve-reacher-data" --column sigreg \
   --windows 1500:2500 4500:5000 --out "$R/curve-reacher-data/loss-windows.json"
 # a lower cpu lr for Qantara on Reacher seed 22 (ruled out), scored on the same starts
 LR=3e-4 STEPS="$STEPS" EPISODES=$EPISODES bash benchmarks/reacher_lr.sh 22
+# the state-loss weight of LeWM (1 against 3) on seeds 22 and 33 against the w_state 3 cells,
+# on the same starts: it became Reacher's cpu recipe (config.ENV_CPU_OVERRIDES), and the
+# suite's Reacher cells are made with it at the end
+BASE=$XC/reacher-wstate3-cpu VARIANT=wstate1 TRAIN_ARGS="--objective.w_state 1" STEPS="$STEPS" \
+  EPISODES=$EPISODES bash benchmarks/reacher_variant.sh 22 33 11
+$P benchmarks/loss_windows.py --suite "$R/validation" --column sigreg --windows 1500:2500 4500:5000 \
+  --out "$R/validation/loss-windows.json"
 
 # one seed: the reference path (full recompute, fp32) vs the default (cached, precision auto)
 $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
@@ -166,3 +186,15 @@ cp "$RUNS/demo/success.png" "$R/demo-success.png"
 
 # the test suite's time
 $P benchmarks/test_suite.py --out "$R/test-suite.json"
+
+# Reacher's suite cells at its recipe since 2026-12-18 (objective.w_state 1, from its data):
+# the w_state 1 variant's runs above (the same command, data, seed and steps as a suite run),
+# exported and evaluated as cells; then the table and Reacher's report
+for seed in 11 22 33; do
+  [ -e "$RUNS/reacher-cpu-s$seed" ] || cp -r "$XR/reacher-wstate1-cpu-s$seed" "$RUNS/reacher-cpu-s$seed"
+  bash benchmarks/suite_run.sh reacher "$seed" "$STEPS"
+done
+$P benchmarks/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
+$Q report "$RUNS/reacher-cpu-s11" --eval "$R/suite/reacher-cpu-s11.json" \
+  --data "$D/reacher-eval.h5" --out "$R/report-reacher" --screenshot
+$Q rollouts --checkpoint "$C/reacher-cpu-s11" --data "$D/reacher-eval.h5" --out "$R/rollouts-reacher.png"

@@ -11,7 +11,9 @@
 # Reacher's training collector is `mixed` (each episode expert or uniform random, half each):
 # on starts of a third collector seed (778) CEM reached 82% from it against 20% from expert
 # episodes alone (results/validation/), since the planner's cost must rank actions the expert
-# never takes. The other envs train on their scripted expert.
+# never takes. The other envs train on their scripted expert. Reacher's recipe also weighs
+# the state loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the
+# data's env): CEM 76 / 72 against 22 / 32 for seeds 22 / 33 on the same seed-778 starts.
 #
 # Safe to run again: collection is skipped when the file exists, training resumes from the
 # run's last checkpoint, export and evaluation replace their outputs atomically.
@@ -29,9 +31,21 @@ TRAIN_POLICY=${TRAIN_POLICY:-$SUITE_POLICY}
 TRAIN=$ENV-cpu    # the training file
 TAG=$ENV          # what names the run and the checkpoint
 if [ "$TRAIN_POLICY" != "$SUITE_POLICY" ]; then TRAIN=$ENV-$TRAIN_POLICY; TAG=$ENV-$TRAIN_POLICY; fi
+# VARIANT names a change to the recipe made by TRAIN_ARGS (extra `qantara train` flags), as
+# the Reacher cells made at w_state 3 before its recipe changed were:
+#   VARIANT=wstate3 TRAIN_ARGS="--objective.w_state 3" bash benchmarks/suite_run.sh reacher 11
+# named ENV-VARIANT, and left out of the suite table (a changed recipe never takes a suite
+# cell's name; a cell named by its TRAIN_POLICY needs no VARIANT)
+VARIANT=${VARIANT:-}
+read -r -a EXTRA <<< "${TRAIN_ARGS:-}"
+[ -z "$VARIANT" ] || TAG=$TAG-$VARIANT
+if [ ${#EXTRA[@]} -gt 0 ] && [ "$TAG" = "$ENV" ]; then
+  echo "suite_run.sh: TRAIN_ARGS changes the recipe; name the change with VARIANT=..." >&2
+  exit 2
+fi
 [ "$MODEL" = qantara ] || TAG=$TAG-$MODEL
 NAME=$TAG-cpu-s$SEED
-Q=.venv/bin/qantara
+Q=${QANTARA:-.venv/bin/qantara}  # the tests put a recorder here
 D=${DATA:-data}
 R=${RESULTS:-results}
 RUNS=${RUNS:-runs}
@@ -56,7 +70,7 @@ POLICY=()
 RUN=$RUNS/$NAME
 CKPT=$C/$NAME
 $Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
-  --train.keep_every 1000 --resume > "$RUN.summary.json"
+  --train.keep_every 1000 --resume "${EXTRA[@]}" > "$RUN.summary.json"
 cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
 # the shipped weights, evaluated as shipped: predictor (and decoder) stored in float16, the
 # encoder in float32 (results/export-precision.json: float16 rounding moves the encoder's

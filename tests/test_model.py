@@ -22,6 +22,39 @@ def test_paper_preset_parameter_counts():
     assert WorldModel(single).num_parameters()["predictor"] == pytest.approx(11.7e6, rel=0.02)
 
 
+def test_an_env_changes_only_its_measured_keys_of_the_cpu_preset():
+    from qantara.config import ENV_CPU_OVERRIDES, config_differences
+
+    shared = preset("cpu").to_json()
+    assert preset("cpu", env="tworoom").to_json() == shared
+    assert preset("paper", env="reacher").to_json() == preset("paper").to_json()
+    for env, sections in ENV_CPU_OVERRIDES.items():
+        got = {k for k, _, _ in config_differences(shared, preset("cpu", env=env).to_json())}
+        assert got == {f"{s}.{k}" for s, kv in sections.items() for k in kv}, env
+    assert preset("cpu", env="reacher").objective.w_state == 1.0
+    # the baselines keep their own objectives (LeWM w_state 1 and no action loss, GCBC none)
+    assert preset("cpu", "gcbc", env="reacher").objective.w_state == 0.0
+
+
+def test_train_picks_the_preset_of_the_env_its_data_names(tmp_path, monkeypatch):
+    import h5py
+
+    from qantara import cli
+    from qantara.train import loop
+
+    seen = []
+    monkeypatch.setattr(loop, "train", lambda data, cfg, out, **kw: seen.append(cfg) or {})
+    for env in ("reacher", "pusht"):
+        with h5py.File(tmp_path / f"{env}.h5", "w") as f:
+            f.attrs["env"] = env
+    out = str(tmp_path / "run")
+    assert cli.main(["train", "--data", str(tmp_path / "reacher.h5"), "--out", out]) == 0
+    assert cli.main(["train", "--data", str(tmp_path / "pusht.h5"), "--out", out]) == 0
+    flag = ["--objective.w_state", "2"]  # a flag still wins over the env's value
+    assert cli.main(["train", "--data", str(tmp_path / "reacher.h5"), "--out", out, *flag]) == 0
+    assert [c.objective.w_state for c in seen] == [1.0, 3.0, 2.0]
+
+
 def _inputs(cfg, B=3, n=4, seed=0):
     g = torch.Generator().manual_seed(seed)
     D, A = cfg.predictor.latent_dim, cfg.predictor.action_dim

@@ -179,3 +179,42 @@ def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):
     csv.write_text("step,loss_z,loss_a\n10,1.0,\n20,3.0,\n30,5.0,\n")
     assert lw.window_means(csv, "loss_z", [(10, 30), (0, 10)]) == {"10:30": 4.0, "0:10": 1.0}
     assert lw.window_means(csv, "loss_a", [(0, 30)]) == {"0:30": None}
+
+
+def test_a_suite_cell_with_a_changed_recipe_is_named_by_its_variant(tmp_path):
+    log, env = _fake_qantara(tmp_path)
+    env["CHECKPOINTS"] = str(tmp_path / "checkpoints")
+    script = ROOT / "benchmarks" / "suite_run.sh"
+    run = [
+        {**env, "VARIANT": "wstate3", "TRAIN_ARGS": "--objective.w_state 3"},
+        env,
+        {**env, "TRAIN_ARGS": "--objective.w_state 3"},  # a change without a name: refused
+    ]
+    for e in run[:2]:
+        subprocess.run(["bash", str(script), "reacher", "11", "50"], env=e, check=True)
+    trains = [c for c in log.read_text().splitlines() if c.startswith("train")]
+    assert "--objective.w_state 3" in trains[0] and "runs/reacher-wstate3-cpu-s11" in trains[0]
+    assert "--objective" not in trains[1] and "runs/reacher-cpu-s11 " in trains[1]
+    assert all("reacher-cpu.h5" in c for c in trains)  # the same training data
+    results = tmp_path / "results" / "suite"
+    assert (results / "reacher-wstate3-cpu-s11-train.json").exists()
+    bad = subprocess.run(["bash", str(script), "reacher", "22"], env=run[2], capture_output=True)
+    assert bad.returncode == 2 and b"VARIANT" in bad.stderr
+
+
+def test_a_curve_refuses_an_existing_run_of_another_recipe(monkeypatch):
+    from qantara import checkpoint
+    from qantara.config import preset
+
+    from .conftest import load_benchmark
+
+    curve = load_benchmark("learning_curve")
+    reacher = preset("cpu", env="reacher").to_json()["objective"]
+    shared = preset("cpu").to_json()["objective"]
+    doc = {"step": 5000, "config": {"train": {"steps": 5000}, "objective": shared}}
+    monkeypatch.setattr(checkpoint, "read_doc", lambda run: doc)
+    assert curve._existing("1000=runs/x", 5000, shared) == (1000, Path("runs/x"))
+    with pytest.raises(SystemExit, match="objective.w_state 3.0, the curve uses 1.0"):
+        curve._existing("1000=runs/x", 5000, reacher)
+    with pytest.raises(SystemExit, match="trained 5000 of 5000 steps, the curve uses 10000"):
+        curve._existing("1000=runs/x", 10000, shared)

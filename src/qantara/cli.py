@@ -70,6 +70,7 @@ def cmd_train(args) -> int:
     from . import checkpoint
     from .config import Config, preset
     from .config_cli import merged, parse_flags, read_config_file
+    from .data.hdf5 import dataset_env
     from .train.loop import train
 
     resuming = args.resume and args.out and (Path(args.out) / "latest").exists()
@@ -85,7 +86,10 @@ def cmd_train(args) -> int:
                     f"--resume: {args.out} was trained with --{flag} {saved}, not {given}"
                 )
     else:
-        base = preset(args.preset or "cpu", args.model or "qantara")
+        # the data's env picks its measured cpu recipe; a missing file is reported by train,
+        # after the flags are checked
+        env = dataset_env(args.data) if args.data and Path(args.data).is_file() else None
+        base = preset(args.preset or "cpu", args.model or "qantara", env)
     if args.help:
         print(args.parser.format_help())
         print("config keys (defaults: the preset's, or the resumed run's):")

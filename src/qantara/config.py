@@ -319,23 +319,49 @@ def _build(cls, d: dict, prefix: str = ""):
 
 # One `cpu` preset serves all four environments (64 px, frameskip 5, batch 64, 5000 steps,
 # the per-env CEM iterations of ENV_PLAN_DEFAULTS); what differs per environment is data,
-# set in benchmarks/suite_run.sh. Measured reasons (results/suite/, 3 eval seeds x 50):
+# set in benchmarks/suite_run.sh, and the few keys of ENV_CPU_OVERRIDES. Measured reasons
+# (results/suite/, 3 eval seeds x 50):
 # - tworoom: CEM 100 / BC 58 / video-inverse 63 against targets 90 / 50 / 50.
 # - pusht: 75 / 64 / 69 against 70 / 50 / 50, CEM at SPEC's 30 iterations.
 # - reacher: CEM 17 on expert episodes with model error 84% on the same starts
 #   (results/model-vs-planner-reacher-expert.json); the same preset on expert + random
 #   episodes reached 73 (82 on collector-seed-778 starts) with seed 11: the expert data's
-#   action coverage was the limit. Seeds 22 and 33 reach 27 and 28 on that data (model
-#   error 66% for seed 22, flat from step 3000: results/curve-reacher-s22-steps.json), so
-#   the preset is below Reacher's target of 60 over three seeds; not yet fixed.
+#   action coverage was the limit. Seeds 22 and 33 reached only 27 and 28 on that data
+#   (model error 66% for seed 22, flat from step 3000: results/curve-reacher-s22-steps.json,
+#   run as reacher-wstate3), hence Reacher's override below.
 # - cube: 74 / 53 / 53 against 70 / 50 / 50, from 1000 episodes rendered one row in five
 #   (the rows clips read at frameskip 5); 60 of 150 starts were already solved, and on
 #   the others BC and video-inverse reach ~21%: the next thing to measure there.
-def preset(name: str, model: str = "qantara") -> Config:
+#
+# ENV_CPU_OVERRIDES: where one environment's `cpu` recipe departs from the shared preset,
+# {env: {section: {key: value}}}, applied to Qantara's preset when the training data names
+# its env (`qantara train` reads the dataset's `env` attribute; a flag given still wins).
+# Each entry is chosen on starts of a third collector seed (778), never on the evaluation
+# starts (777):
+# - reacher: objective.w_state 1 (LeWM's weight on the latent loss, against SPEC's 3), the
+#   only change tried that moved seeds 22 and 33 (a lower lr did not: 28 against 22). CEM
+#   on 50 of the 778 starts, w_state 3 -> 1: seed 22 22 -> 76, seed 33 32 -> 72, with seed
+#   11 at 82 under w_state 3 (results/validation/reacher-{wstate3,wstate1}-cpu-s*-val778.json).
+#   Their SIGReg term over steps 4500-5000 is 1.65, near LeWM's 1.49-1.52 on the same data
+#   and far from 3.20-3.24 at w_state 3 (results/validation/loss-windows.json,
+#   results/loss-windows.json): on the same data, the weight held two seeds in three back.
+ENV_CPU_OVERRIDES: dict[str, dict[str, dict[str, object]]] = {
+    "reacher": {"objective": {"w_state": 1.0}},
+}
+
+
+def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
     """`paper` (GPU, the published recipe) or `cpu` (measured to fit 2 cores), for Qantara
-    or one of its baselines (`lewm`, `gcbc`) on the same encoder and data."""
+    or one of its baselines (`lewm`, `gcbc`) on the same encoder and data. `env` (the
+    training data's) adds that environment's measured departures from `cpu`
+    (ENV_CPU_OVERRIDES); the baselines keep their own objectives."""
     if model != "qantara":
         return _baseline(preset(name), model)
+    if name == "cpu" and env in ENV_CPU_OVERRIDES:
+        cfg = preset(name)
+        for section, values in ENV_CPU_OVERRIDES[env].items():
+            setattr(cfg, section, dataclasses.replace(getattr(cfg, section), **values))
+        return cfg.validate()
     if name == "paper":
         return Config(preset="paper", objective=ObjectiveConfig(w_decoder=1.0)).validate()
     if name == "cpu":

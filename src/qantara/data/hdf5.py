@@ -48,6 +48,16 @@ def open_dataset(path: str | os.PathLike):
         raise DatasetError(f"{path}: unreadable data ({_short(e)})") from None
 
 
+def dataset_env(path: str | os.PathLike) -> str | None:
+    """The environment a dataset names in its `env` attribute (None for data from elsewhere
+    without one), so that training can pick that environment's preset."""
+    with open_dataset(path) as f:
+        env = f.attrs.get("env", None)
+    if env is not None and not isinstance(env, str):
+        raise DatasetError(f"{path}: attribute 'env' must be a string, got {env!r}")
+    return env
+
+
 def _short(e: Exception) -> str:
     return str(e).split("\n")[0][:300]
 
