@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 26.5 hours in all; each step can be run on its own. Safe to run again: every
+# About 29.5 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -37,8 +37,8 @@ mkdir -p "$D" "$R" "$RUNS"
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
-# Done so far: all twelve Qantara cells (4 envs x seeds 11, 22, 33) and the baselines listed
-# in NEW_CELLS below (15-75 minutes each here: results/suite-cpu.md has every run's wall
+# Done so far: all twelve Qantara cells (4 envs x seeds 11, 22, 33; Reacher's made again at
+# the end with its w_state 1 recipe) and the baselines listed in NEW_CELLS below (15-75 minutes each here: results/suite-cpu.md has every run's wall
 # time). The first cells were shipped all float32 (FLOAT16=""); later ones store predictor
 # and decoder in float16.
 export DATA="$D" RESULTS="$R" RUNS CHECKPOINTS="$C" TRAIN_EPISODES EVAL_EPISODES \

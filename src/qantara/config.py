@@ -340,11 +340,12 @@ def _build(cls, d: dict, prefix: str = ""):
 # starts (777):
 # - reacher: objective.w_state 1 (LeWM's weight on the latent loss, against SPEC's 3), the
 #   only change tried that moved seeds 22 and 33 (a lower lr did not: 28 against 22). CEM
-#   on 50 of the 778 starts, w_state 3 -> 1: seed 22 22 -> 76, seed 33 32 -> 72, with seed
-#   11 at 82 under w_state 3 (results/validation/reacher-{wstate3,wstate1}-cpu-s*-val778.json).
-#   Their SIGReg term over steps 4500-5000 is 1.65, near LeWM's 1.49-1.52 on the same data
-#   and far from 3.20-3.24 at w_state 3 (results/validation/loss-windows.json,
-#   results/loss-windows.json): on the same data, the weight held two seeds in three back.
+#   on 50 of the 778 starts, w_state 3 -> 1: seed 22 22 -> 76, seed 33 32 -> 72 (which
+#   decided it), seed 11 82 -> 64 (trained after; results/validation/
+#   reacher-{wstate3,wstate1}-cpu-s*-val778.json). Their SIGReg term over steps 4500-5000
+#   is 1.65, near LeWM's 1.49-1.52 on the same data and far from 3.20-3.24 at w_state 3
+#   (results/validation/loss-windows.json, results/loss-windows.json). The suite's three
+#   Reacher cells: CEM 64.0 +- 5.8 against 42.7 +- 21.2 at w_state 3 (target 60).
 ENV_CPU_OVERRIDES: dict[str, dict[str, dict[str, object]]] = {
     "reacher": {"objective": {"w_state": 1.0}},
 }
