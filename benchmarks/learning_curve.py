@@ -56,8 +56,8 @@ def _existing(spec: str, steps: int, objective: dict) -> tuple[int, Path]:
     if trained != steps or doc["step"] != steps:
         raise SystemExit(f"{run}: trained {doc['step']} of {trained} steps, the curve uses {steps}")
     for w in WEIGHTS:
-        if doc["config"]["objective"][w] != objective[w]:
-            got, want = doc["config"]["objective"][w], objective[w]
+        got, want = doc["config"]["objective"][w], objective[w]
+        if got != want:
             raise SystemExit(f"{run}: trained with objective.{w} {got}, the curve uses {want}")
     return int(n), Path(run)
 
@@ -128,8 +128,7 @@ def main() -> None:
         from qantara.data.collect import collect
         from qantara.train.loop import train
 
-        recipe = parse_flags(preset("cpu", env=args.env), flags, "learning_curve.py data")
-        recipe = recipe.to_json()
+        recipe = parse_flags(preset("cpu", env=args.env), flags, "learning_curve.py data").to_json()
         work = Path(args.workdir)
         existing = dict(_existing(e, args.steps, recipe["objective"]) for e in args.existing)
         kw = {"policy": args.policy} if args.policy else {}

@@ -48,14 +48,19 @@ def open_dataset(path: str | os.PathLike):
         raise DatasetError(f"{path}: unreadable data ({_short(e)})") from None
 
 
-def dataset_env(path: str | os.PathLike) -> str | None:
-    """The environment a dataset names in its `env` attribute (None for data from elsewhere
-    without one), so that training can pick that environment's preset."""
-    with open_dataset(path) as f:
-        env = f.attrs.get("env", None)
+def env_attribute(path: str | os.PathLike, f: h5py.File) -> str | None:
+    """The environment an open dataset names in its `env` attribute (None for data from
+    elsewhere without one)."""
+    env = f.attrs.get("env", None)
     if env is not None and not isinstance(env, str):
         raise DatasetError(f"{path}: attribute 'env' must be a string, got {env!r}")
     return env
+
+
+def dataset_env(path: str | os.PathLike) -> str | None:
+    """`env_attribute` of a dataset file, so that training can pick that environment's preset."""
+    with open_dataset(path) as f:
+        return env_attribute(path, f)
 
 
 def _short(e: Exception) -> str:

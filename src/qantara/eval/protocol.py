@@ -16,7 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import envs
-from ..data.hdf5 import MAX_IMAGE_SIDE, DatasetError, open_dataset, validate
+from ..data.hdf5 import MAX_IMAGE_SIDE, DatasetError, env_attribute, open_dataset, validate
 from ..data.stats import GOAL_OFFSET, window_starts
 from ..errors import ConfigError
 
@@ -66,10 +66,8 @@ def load_eval_data(path: str | os.PathLike, starts_seed: int, episodes: int) -> 
         uniq, inverse = np.unique(st.goal_rows, return_inverse=True)
         goal_px = cols["pixels"][uniq][inverse]
         state = cols["state"][()]
-        env_name = f.attrs.get("env", None)
+        env_name = env_attribute(path, f)
         image_size = f.attrs.get("image_size", cols["pixels"].shape[1])
-        if env_name is not None and not isinstance(env_name, str):
-            raise DatasetError(f"{path}: attribute 'env' must be a string, got {env_name!r}")
         if not isinstance(image_size, int | np.integer) or not 1 <= image_size <= MAX_IMAGE_SIDE:
             raise DatasetError(f"{path}: attribute 'image_size' is not a size: {image_size!r}")
     return {
