@@ -9,19 +9,7 @@ import time
 from pathlib import Path
 
 from qantara import atomic
-from qantara.provenance import provenance
-
-CPU_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
-
-
-def cpu_flags() -> list[str]:
-    """The CPU's vector and matrix-unit flags that decide which precisions are worth timing."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return []
-    words = set(next((ln for ln in text.splitlines() if ln.startswith("flags")), "").split())
-    return [f for f in CPU_FLAGS if f in words]
+from qantara.provenance import CPU_FLAGS, cpu_flags, provenance  # noqa: F401 (the benchmarks')
 
 
 def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
