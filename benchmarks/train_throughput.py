@@ -1,7 +1,7 @@
 """Training-step speed: the cpu preset's full step and the paper predictor's training step,
 fp32 and bf16, this code against an earlier commit's, measured in one run.
 
-    python benchmarks/train_throughput.py [--baseline 86e8a84] [--repeats 5]
+    python benchmarks/train_throughput.py [--baseline 86e8a84] [--rounds 3] [--repeats 5]
         [--out results/train-throughput.json] [--bf16]
 
 bf16 is timed only on a CPU with bf16 matrix units (`--bf16` forces it): elsewhere it
@@ -9,15 +9,21 @@ is emulated two orders of magnitude slower than fp32 and the run takes hours.
 
 The earlier commit is checked out in a temporary git worktree and timed by this same
 file in `--worker` mode with that commit's package on the path, one process after the
-other (never in parallel). A worker times only what both versions define the same
-way: the preset, WorldModel, compute_losses / predictor_loss and the optimiser of
-that version's training loop. Also times the encoder candidates considered for the
-cpu preset (forward + backward of 256 frames), which is how its encoder was chosen.
+other (never in parallel); with `--rounds R` the two alternate R times and each row
+is the median round's (this host's speed drifts by tens of percent over minutes). A
+worker times only what both versions define the same way: the preset, WorldModel,
+compute_losses / predictor_loss and the optimiser of that version's training loop.
+Also times, for this code only: the paper predictor with each attention kernel
+(`kernels`, which chose `train.attention_kernel`'s CPU default), the same step's matrix
+products alone (`paper_predictor_matmuls`: this host's ceiling for that work), and the
+encoder candidates considered for the cpu preset (forward + backward of 256 frames),
+which is how its encoder was chosen.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -87,11 +93,9 @@ def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
     }
 
 
-def paper_predictor(precision: str, repeats: int) -> dict:
-    """The paper predictor's forward + backward at B = 128 clips x 5 modes (640 rows of
-    8 tokens), from latents: the predictor's share of a paper-preset step."""
-    from torch.utils.flop_counter import FlopCounterMode
-
+def _paper_predictor_step(precision: str, kernel: str | None):
+    """One forward + backward of the paper predictor at B = 128 clips x 5 modes (640 rows
+    of 8 tokens), from latents, as a callable; kernel None: the version's own default."""
     from qantara.config import preset
     from qantara.model.world_model import WorldModel
     from qantara.train.loop import step_generator
@@ -103,7 +107,7 @@ def paper_predictor(precision: str, repeats: int) -> dict:
     pred = WorldModel(cfg).predictor
     z0 = torch.randn(B, cfg.num_frames, D)
     act = torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim)
-    kernel = getattr(cfg.train, "attention_kernel", None)
+    kernel = kernel or getattr(cfg.train, "attention_kernel", None)
     kw = {"kernel": kernel} if kernel else {}
 
     def one():
@@ -112,16 +116,64 @@ def paper_predictor(precision: str, repeats: int) -> dict:
             out = predictor_loss(pred, z, act, cfg.objective, step_generator(0, 0), **kw)
         (out["loss_z"] + out["loss_a"]).backward()
 
+    return one, kernel, B * len(cfg.objective.modes)
+
+
+def paper_predictor(precision: str, repeats: int, kernel: str | None = None) -> dict:
+    """The paper predictor's training step (the predictor's share of a paper-preset step)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    one, kernel, rows = _paper_predictor_step(precision, kernel)
     with FlopCounterMode(display=False) as counter:
         one()
     gflop = counter.get_total_flops() / 1e9
     sec = median_seconds(one, repeats=repeats, warmup=1)
     return {
         "precision": precision,
+        "kernel": kernel,
         "fwd_bwd_ms": sec * 1e3,
         "gflop": gflop,
         "gflop_per_s": gflop / sec,
-        "rows": B * len(cfg.objective.modes),
+        "rows": rows,
+    }
+
+
+def paper_predictor_matmuls(repeats: int) -> dict:
+    """The same step's matrix products alone: every mm / bmm / addmm / baddbmm of one fp32
+    forward + backward, replayed on fresh tensors of their shapes. The rate this host's
+    BLAS reaches on exactly this work bounds `paper_predictor`'s."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    aten = torch.ops.aten
+    products = {aten.mm.default, aten.bmm.default, aten.addmm.default, aten.baddbmm.default}
+    calls = []
+
+    class Record(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            if func in products:
+                shapes = [tuple(a.shape) for a in args if isinstance(a, torch.Tensor)]
+                calls.append((func, shapes, kwargs or {}))
+            return func(*args, **(kwargs or {}))
+
+    one, _, _ = _paper_predictor_step("fp32", None)
+    with Record():
+        one()
+    replay = [(f, [torch.randn(s) for s in shapes], kw) for f, shapes, kw in calls]
+    flop = 0
+    for _, shapes, _ in calls:
+        a, b = shapes[-2], shapes[-1]  # the two matrices (after addmm's / baddbmm's input)
+        flop += 2 * (a[0] if len(a) == 3 else 1) * a[-2] * a[-1] * b[-1]
+
+    def products_only():
+        for f, xs, kw in replay:
+            f(*xs, **kw)
+
+    sec = median_seconds(products_only, repeats=repeats, warmup=1)
+    return {
+        "products": len(replay),
+        "ms": sec * 1e3,
+        "gflop": flop / 1e9,
+        "gflop_per_s": flop / 1e9 / sec,
     }
 
 
@@ -139,8 +191,10 @@ def measure(repeats: int, labels: list[str]) -> dict:
     return doc
 
 
-def baseline(rev: str, repeats: int, labels: list[str]) -> dict:
-    """`measure` of commit `rev`, in a worktree, by this file in worker mode."""
+@contextlib.contextmanager
+def baseline_worker(rev: str, repeats: int, labels: list[str]):
+    """A callable that runs `measure` of commit `rev` (checked out once in a temporary
+    worktree) by this file in worker mode, in its own process, and returns its doc."""
     sha = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", rev], capture_output=True, text=True, check=True
     ).stdout.strip()
@@ -151,17 +205,38 @@ def baseline(rev: str, repeats: int, labels: list[str]) -> dict:
             check=True,
             capture_output=True,
         )
-        try:
+
+        def run() -> dict:
             env = {**os.environ, "PYTHONPATH": str(tree / "src")}
             cmd = [sys.executable, __file__, "--worker", str(out), "--repeats", str(repeats)]
             cmd += ["--precisions", *labels]
             subprocess.run(cmd, check=True, env=env, cwd=tmp)
-            doc = json.loads(out.read_text())
+            return {"commit": sha, **json.loads(out.read_text())}
+
+        try:
+            yield run
         finally:
             subprocess.run(
                 ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
             )
-    return {"commit": sha, **doc}
+
+
+def median_round(docs: list[dict]) -> dict:
+    """One doc from several rounds of `measure`: each timed row is the round's median one."""
+    keys = {"cpu_preset_step": "seconds_per_step", "paper_predictor": "fwd_bwd_ms"}
+    keys["cpu_preset_step_without_decoder"] = "seconds_per_step"
+    out = dict(docs[0])
+    for name, t in keys.items():
+        if name not in out:
+            continue
+        if isinstance(out[name], dict):
+            out[name] = sorted((d[name] for d in docs), key=lambda r: r[t])[len(docs) // 2]
+        else:
+            out[name] = [
+                sorted(rows, key=lambda r: r[t])[len(docs) // 2]
+                for rows in zip(*(d[name] for d in docs))
+            ]
+    return out
 
 
 def encoder_candidates(repeats: int) -> list[dict]:
@@ -228,6 +303,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--baseline", default=None, help="a commit to time beside this code")
+    ap.add_argument("--rounds", type=int, default=1, help="before/after pairs, alternating")
     ap.add_argument("--out", default="results/train-throughput.json")
     ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
@@ -248,9 +324,23 @@ def main() -> None:
         "cpu_flags": flags,
         "precisions": labels,
     }
-    if args.baseline:
-        doc["before"] = baseline(args.baseline, args.repeats, labels)
-    doc["after"] = measure(args.repeats, labels)
+    before, after = [], []
+    with contextlib.ExitStack() as stack:
+        worker = None
+        if args.baseline:
+            worker = stack.enter_context(baseline_worker(args.baseline, args.repeats, labels))
+        for _ in range(args.rounds):  # alternating, so a drift of the host hits both
+            if worker:
+                before.append(worker())
+            after.append(measure(args.repeats, labels))
+    if before:
+        doc["before"] = median_round(before)
+        doc["before_rounds"] = before
+    doc["after"] = median_round(after)
+    doc["after_rounds"] = after
+    # the attention kernels side by side, and the same work's matrix products alone
+    doc["kernels"] = [paper_predictor("fp32", args.repeats, k) for k in ("explicit", "fused")]
+    doc["paper_predictor_matmuls"] = paper_predictor_matmuls(args.repeats)
     doc["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if args.baseline:
         b, a = doc["before"], doc["after"]

@@ -119,3 +119,45 @@ def test_distinct_tau_modulation_equals_the_per_token_one():
         want[1], want[4] = want[1] + 1, want[4] + 1
         for g, w in zip(got, want):
             torch.testing.assert_close(g, w, atol=1e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("used", ["qkv", "qv"])
+def test_fused_qkv_heads_match_the_plain_ops(used):
+    """`fused.QKVHeads` (hand-written backward) against QK-norm and RoPE written plainly,
+    also when one output gets no gradient (its backward then sees None)."""
+    from qantara.model.fused import QKVHeads
+
+    torch.manual_seed(0)
+    B, N, H, dh = 3, 6, 2, 8
+    qkv = torch.randn(B, N, 3 * H * dh, requires_grad=True)
+    wq = (1 + 0.3 * torch.randn(dh)).requires_grad_()
+    wk = (1 + 0.3 * torch.randn(dh)).requires_grad_()
+    blocks = torch.arange(N) // 2
+    inv_freq = 1e4 ** (-torch.arange(0, dh, 2).float() / dh)
+    ang = blocks[:, None].float() * inv_freq
+    rotation = torch.polar(torch.ones_like(ang), ang)
+
+    def plain():
+        q, k, v = qkv.view(B, N, 3, H, dh).unbind(2)
+        q = _rotate(_rms(q, wq), blocks, inv_freq).transpose(1, 2)
+        k = _rotate(_rms(k, wk), blocks, inv_freq).transpose(1, 2)
+        return q, k, v.transpose(1, 2)
+
+    def grads(fn):
+        for t in (qkv, wq, wk):
+            t.grad = None
+        outs = fn()
+        weights = [
+            torch.randn(o.shape, generator=torch.Generator().manual_seed(i))
+            for i, o in enumerate(outs)
+        ]
+        loss = sum((o * w).sum() for o, w, name in zip(outs, weights, "qkv") if name in used)
+        loss.backward()
+        grads = [torch.zeros_like(t) if t.grad is None else t.grad for t in (qkv, wq, wk)]
+        return [o.detach() for o in outs], grads
+
+    out_p, grad_p = grads(plain)
+    out_f, grad_f = grads(lambda: QKVHeads.apply(qkv, wq, wk, rotation, H, 1e-6))
+    for a, b in zip(out_f + grad_f, out_p + grad_p):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+    assert all(o.is_contiguous() for o in out_f)

@@ -58,9 +58,9 @@ class TrainConfig:
     # (results/bf16-training.json)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     # the predictor's attention in training: the library's fused kernel (flash attention on
-    # CUDA; on a CPU the faster of the two at the paper preset in fp32), or explicit scores
-    # with autograd's backward (the cpu preset's: faster at its size, and in bf16)
-    attention_kernel: Literal["explicit", "fused"] = "fused"
+    # CUDA) or explicit scores with autograd's backward; auto = fused on CUDA, explicit on a
+    # CPU, where it is the faster at both presets (`kernels` in results/train-throughput.json)
+    attention_kernel: Literal["auto", "explicit", "fused"] = "auto"
 
 
 # Inference defaults that differ per environment (SPEC section 3: CEM runs 30 iterations on
@@ -387,9 +387,7 @@ def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
             ),
             objective=ObjectiveConfig(sigreg_projections=256, w_decoder=1.0),
-            train=TrainConfig(
-                batch_size=64, lr=1e-3, ckpt_every=250, log_every=10, attention_kernel="explicit"
-            ),
+            train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
             plan=PlanConfig(state_steps=2),
         )
         return cfg.validate()

@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .fused import QKVHeads
 from .layers import RotaryEmbedding, TimeEmbedding, mlp_bn_head, rms_norm
 from .layout import ACTION, STATE, block_causal_mask, block_index, interleave, modality, split
 
@@ -68,35 +69,29 @@ class Attention(nn.Module):
             self.out = nn.Linear(inner, cfg.width)
 
     def keys_values(self, x, rope):
-        """Queries, keys, values (B, h, N, dh) with QK-norm and RoPE (q and k in one pass).
+        """Queries, keys, values (B, h, N, dh) with QK-norm and RoPE (`fused.QKVHeads`).
 
         Attention itself runs in fp32 whatever the weights' precision: its matrices are
         tiny, and tiny bf16 matmuls and conversions cost more than they save on a CPU.
         """
-        B, N, _ = x.shape
-        # split and unbind, never indexing: their backward is one cat, not a zero-filled
-        # buffer per piece (which cost a quarter of the paper predictor's backward)
-        qk, v = self.qkv(x).float().view(B, N, 3, self.h, self.dh).split([2, 1], dim=2)
-        q, k = qk.unbind(2)
-        q = F.rms_norm(q, (self.dh,), self.q_norm.weight.float(), 1e-6)
-        k = F.rms_norm(k, (self.dh,), self.k_norm.weight.float(), 1e-6)
-        qk = torch.stack([q, k], 2)  # (B, N, 2, h, dh)
-        qk = apply_rope(qk, rope[:, None, None]).permute(2, 0, 3, 1, 4).contiguous()
-        q, k = qk.unbind(0)
-        return q, k, v.squeeze(2).transpose(1, 2).contiguous()
+        return QKVHeads.apply(
+            self.qkv(x), self.q_norm.weight, self.k_norm.weight, rope, self.h, 1e-6
+        )
 
     def forward(self, x, rope, prefix: tuple | None, masks: dict, kernel: str | None = None):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`.
 
         kernel: "explicit" (scores by hand, autograd's backward; the only one that takes a
-        cached `prefix`) or "fused" (the library's kernel and its backward); None picks
-        "fused" when gradients are on and there is no prefix. Training takes
-        `train.attention_kernel`.
+        cached `prefix`) or "fused" (the library's kernel and its backward); None or "auto"
+        picks "fused" on CUDA when gradients are on and there is no prefix, else
+        "explicit". Training takes `train.attention_kernel`.
         """
         B, N, _ = x.shape
         q, k, v = self.keys_values(x, rope)
         bias = masks["split"] if self.split else masks["causal"]  # (S, N, Nk): 0 or -inf
-        kernel = kernel or ("fused" if torch.is_grad_enabled() and prefix is None else "explicit")
+        if kernel in (None, "auto"):
+            fused = x.is_cuda and torch.is_grad_enabled() and prefix is None
+            kernel = "fused" if fused else "explicit"
         if kernel == "fused":
             if prefix is not None:
                 raise ValueError("the fused attention kernel takes no cached prefix")
@@ -104,7 +99,9 @@ class Attention(nn.Module):
         elif kernel == "explicit":
             o = self._small_attention(q, k, v, prefix, bias)
         else:
-            raise ValueError(f"attention kernel must be 'fused' or 'explicit', got {kernel!r}")
+            raise ValueError(
+                f"attention kernel must be 'auto', 'fused' or 'explicit', got {kernel!r}"
+            )
         S = bias.shape[0]
         if not self.split:
             o = o.transpose(1, 2).reshape(B, N, -1).to(x.dtype)
@@ -160,13 +157,6 @@ class Attention(nn.Module):
                 return weight, bias[:, None]
             self._fused, self._fused_key = (weight.contiguous(), bias[:, None]), key
         return self._fused
-
-
-def apply_rope(x: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
-    """Rotate adjacent pairs of the head dimension by `rotation` (N, dh/2) complex
-    (from `RotaryEmbedding`): one complex multiply instead of six real ops and a stack."""
-    pairs = torch.view_as_complex(x.float().contiguous().view(*x.shape[:-1], -1, 2))
-    return torch.view_as_real(pairs * rotation).flatten(-2)
 
 
 def attention_masks(q_blocks: torch.Tensor, k_blocks: torch.Tensor, k_mods: torch.Tensor) -> dict:
@@ -319,8 +309,11 @@ class Predictor(nn.Module):
         one[W : 2 * W] = 1
         one[4 * W : 5 * W] = 1
         mod = F.linear(h, weight, bias + one.repeat(len(self.blocks)))
-        mod = mod.index_select(0, inverse.flatten()).view(*taus.shape, -1)
-        return [m.chunk(6, dim=-1) for m in mod.chunk(len(self.blocks), dim=-1)]
+        # gathered per piece, never as one (tokens, 6 W depth) tensor: a chunk's backward is
+        # a cat of its pieces' gradients, which at that size cost more than the gathers
+        idx = inverse.flatten()
+        pieces = [m.index_select(0, idx).view(*taus.shape, W) for m in mod.split(W, dim=-1)]
+        return [tuple(pieces[6 * i : 6 * i + 6]) for i in range(len(self.blocks))]
 
     def full(
         self,
@@ -329,7 +322,7 @@ class Predictor(nn.Module):
         tau_a: torch.Tensor,
         tau_z: torch.Tensor,
         z_prev: torch.Tensor | None = None,
-        kernel: str = "fused",
+        kernel: str = "auto",
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Every block from the start token, no cache -> (v_a, z_hat).
 
