@@ -21,9 +21,13 @@ def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
 def test_planning_without_bf16_times_the_fp32_paths_only():
     planning = load_benchmark("planning")
     row = planning.bench_preset("cpu", repeats=1, episodes=1, labels=["fp32"])
+    timed = {"full_fp32_ms", "cached_fp32_ms", "speedup_cache_fp32"}
+    work = {f"{p}_{k}" for p in ("full", "cached") for k in ("gflop", "fp32_gflop_per_s")}
     for key in ("cem_iteration", "bc_call", "video_inverse_call"):
-        assert set(row[key]) == {"full_fp32_ms", "cached_fp32_ms", "speedup_cache_fp32"}
+        assert set(row[key]) == (timed | work if key == "cem_iteration" else timed)
         assert all(v > 0 for v in row[key].values())
+    cem = row["cem_iteration"]
+    assert cem["cached_gflop"] < cem["full_gflop"]  # the cache skips the context's tokens
     lewm = row["lewm_cem_iteration"]
     assert set(lewm) == {"fp32_ms", "qantara_cached_fp32_over_lewm_fp32"}
     ratio = row["cem_iteration"]["cached_fp32_ms"] / lewm["fp32_ms"]

@@ -1,0 +1,164 @@
+"""A whole training run's wall time, this code against an earlier commit's, on one host.
+
+    python benchmarks/train_wall.py --baseline 52caa8e --data data/tworoom-cpu.h5 \
+        [--steps 5000] [--chunk 500] [--seed 11] [--out results/tworoom-train-wall.json]
+
+Both runs are `qantara train --preset cpu --steps STEPS --seed SEED --resume` of their
+version (the earlier one from a temporary git worktree), trained in alternating chunks of
+CHUNK steps, each chunk its own process that resumes from the last checkpoint (exact:
+tests/test_kill_resume.py): this host's speed drifts by tens of percent over minutes,
+and alternating makes the drift fall on both runs alike. The wall time of a run is the
+sum of its chunks' training time (`seconds_this_process` of each chunk's summary, which
+excludes start-up). Both loss curves go into one plot beside the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+
+
+def worker(args) -> None:
+    """One chunk of one version's run (this process has that version on its path)."""
+    import functools
+
+    import qantara
+    import qantara.train.loop as loop
+    from qantara.cli import main
+
+    summary = Path(args.worker)
+    train = loop.train
+
+    def chunk(*a, **kw):
+        out = train(*a, **kw, stop_after=args.chunk)
+        summary.write_text(json.dumps({**out, "package": str(Path(qantara.__file__).parent)}))
+        return out
+
+    loop.train = functools.update_wrapper(chunk, train)
+    argv = ["train", "--data", args.data, "--preset", "cpu", "--steps", str(args.steps)]
+    argv += ["--seed", str(args.seed), "--out", args.run, "--resume"]
+    with open(os.devnull, "w") as devnull:  # the summary goes to the file, not stdout
+        sys.stdout = devnull
+        main(argv)
+
+
+def run_chunk(src: Path, run: Path, args, tmp: Path) -> dict:
+    out = tmp / "chunk.json"
+    cmd = [sys.executable, __file__, "--worker", str(out), "--run", str(run), "--data", args.data]
+    cmd += ["--steps", str(args.steps), "--chunk", str(args.chunk), "--seed", str(args.seed)]
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    subprocess.run(cmd, check=True, env=env, cwd=tmp)
+    return json.loads(out.read_text())
+
+
+def losses(run: Path) -> dict:
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    return {k: [float(r[k]) for r in rows] for k in ("step", "loss", "loss_z", "loss_a")}
+
+
+def plot(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, key in zip(axes, ("loss", "loss_z", "loss_a")):
+        for name, c in curves.items():
+            ax.plot(c["step"], c[key], label=name, lw=1)
+        ax.set_yscale("log")
+        ax.set_title(key)
+        ax.set_xlabel("step")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--baseline", required=False, help="the earlier commit")
+    ap.add_argument("--data")
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--chunk", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--runs", default="runs/train-wall", help="where both runs are kept")
+    ap.add_argument("--out", default="results/tworoom-train-wall.json")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--run", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        return worker(args)
+    if not args.baseline or not args.data:
+        ap.error("--baseline and --data are required")
+    if args.steps % args.chunk or args.chunk % 250:
+        ap.error("--chunk must divide --steps and be a multiple of the preset's ckpt_every (250)")
+    sha = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", args.baseline],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    runs = Path(args.runs).resolve()
+    args.data = str(Path(args.data).resolve())
+    names = {"before": runs / f"before-{sha[:7]}", "after": runs / "after"}
+    seconds = {k: [] for k in names}
+    from tqdm import tqdm
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        tree = tmp / "tree"
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
+            check=True,
+            capture_output=True,
+        )
+        srcs = {"before": tree / "src", "after": ROOT / "src"}
+        try:
+            for c in tqdm(range(args.steps // args.chunk), desc="chunks"):
+                order = ["before", "after"] if c % 2 == 0 else ["after", "before"]
+                for k in order:
+                    done = run_chunk(srcs[k], names[k], args, tmp)
+                    if Path(done["package"]) != srcs[k] / "qantara":
+                        raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
+                    # older versions report this process's time as `seconds`
+                    seconds[k].append(done.get("seconds_this_process", done["seconds"]))
+        finally:
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
+            )
+    curves = {k: losses(p) for k, p in names.items()}
+    figure = Path(args.out).with_suffix(".png")
+    plot({f"before ({sha[:7]})": curves["before"], "after": curves["after"]}, figure)
+    doc = {
+        "command": "python benchmarks/train_wall.py " + shlex.join(sys.argv[1:]),
+        "baseline": sha,
+        "steps": args.steps,
+        "chunk": args.chunk,
+        "seed": args.seed,
+        "data": args.data,
+        "train_seconds": {k: sum(v) for k, v in seconds.items()},
+        "chunk_seconds": seconds,
+        "speedup": sum(seconds["before"]) / sum(seconds["after"]),
+        "final_loss_mean_last_500": {
+            k: {key: sum(c[key][-50:]) / len(c[key][-50:]) for key in ("loss", "loss_z", "loss_a")}
+            for k, c in curves.items()
+        },
+        "figure": str(figure),
+    }
+    from _timing import write_result
+
+    write_result(args.out, doc)
+
+
+if __name__ == "__main__":
+    main()
