@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 29.5 hours in all; each step can be run on its own. Safe to run again: every
+# About 31.5 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -152,7 +152,16 @@ $P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_
 $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
   --out "$R/rows-per-call.json"
 $P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
-$P benchmarks/train_throughput.py --baseline 86e8a84 --repeats $REPEATS --out "$R/train-throughput.json"
+# training speed (issue 19): the step against the commit before the fused qkv op, rounds
+# alternating; the attention kernels interleaved; a whole Two-Room run against the code
+# before issue 19's speed work, in alternating chunks. The *-xeon.json files are the same
+# benchmarks on an Intel Xeon host with AMX (at fc93413), which this script cannot remake here
+$P benchmarks/train_throughput.py --baseline 52caa8e --rounds 3 --repeats $REPEATS \
+  --out "$R/train-throughput.json"
+$P benchmarks/attention_kernels.py --repeats $REPEATS --out "$R/attention-kernels.json"
+rm -rf "$RUNS/train-wall"
+$P benchmarks/train_wall.py --baseline 86e8a84 --data "$D/tworoom-cpu.h5" --steps "$STEPS" \
+  --chunk $((STEPS / 10)) --seed 11 --runs "$RUNS/train-wall" --out "$R/tworoom-train-wall.json"
 # what this CPU's fp32 matmul reaches at the paper predictor's shapes, beside that step
 $P benchmarks/matmul_ceiling.py --out "$R/matmul-ceiling.json"
 # a trained run's step (weights, optimiser state, data) against random weights, denormals

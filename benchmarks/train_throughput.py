@@ -14,7 +14,7 @@ is the median round's (this host's speed drifts by tens of percent over minutes)
 worker times only what both versions define the same way: the preset, WorldModel,
 compute_losses / predictor_loss and the optimiser of that version's training loop.
 Also times, for this code only: the paper predictor with each attention kernel
-(`kernels`, which chose `train.attention_kernel`'s CPU default), the same step's matrix
+(`kernels`, one after the other; `attention_kernels.py` alternates them), the same step's matrix
 products alone (`paper_predictor_matmuls`: this host's ceiling for that work), and the
 encoder candidates considered for the cpu preset (forward + backward of 256 frames),
 which is how its encoder was chosen.

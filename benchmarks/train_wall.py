@@ -63,7 +63,13 @@ def run_chunk(src: Path, run: Path, args, tmp: Path) -> dict:
 
 def losses(run: Path) -> dict:
     rows = list(csv.DictReader((run / "metrics.csv").open()))
-    return {k: [float(r[k]) for r in rows] for k in ("step", "loss", "loss_z", "loss_a")}
+    return {k: [float(r[k]) for r in rows] for k in ("step", *TERMS)}
+
+
+# the logged terms compared; `loss` is their weighted sum plus the decoder's term where the
+# version trains the decoder (86e8a84's cpu preset did not), so totals differ between such
+# versions while the world model's own terms can be compared
+TERMS = ("loss", "loss_z", "loss_a", "sigreg")
 
 
 def plot(curves: dict, path: Path) -> None:
@@ -72,8 +78,8 @@ def plot(curves: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, key in zip(axes, ("loss", "loss_z", "loss_a")):
+    fig, axes = plt.subplots(1, len(TERMS), figsize=(4.3 * len(TERMS), 3.6))
+    for ax, key in zip(axes, TERMS):
         for name, c in curves.items():
             ax.plot(c["step"], c[key], label=name, lw=1)
         ax.set_yscale("log")
@@ -95,13 +101,24 @@ def main() -> None:
     ap.add_argument("--out", default="results/tworoom-train-wall.json")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--run", default=None, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--report-only", action="store_true", help="rewrite --out from its chunks and the runs"
+    )
     args = ap.parse_args()
     if args.worker:
         return worker(args)
+    if args.report_only:  # e.g. after a stop: the chunk times so far, both runs' curves
+        old = json.loads(Path(args.out).read_text())
+        names = {"before": Path(args.runs) / f"before-{old['baseline'][:7]}"}
+        names["after"] = Path(args.runs) / "after"
+        for key in ("steps", "chunk", "seed", "data"):
+            setattr(args, key, old[key])
+        chunks = args.steps // args.chunk
+        return report(args, old["baseline"], names, old["chunk_seconds"], chunks, old["command"])
     if not args.baseline or not args.data:
         ap.error("--baseline and --data are required")
-    if args.steps % args.chunk or args.chunk % 250:
-        ap.error("--chunk must divide --steps and be a multiple of the preset's ckpt_every (250)")
+    if args.steps % args.chunk:  # a chunk ends on a checkpoint: training saves its last step
+        ap.error("--chunk must divide --steps")
     sha = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", args.baseline],
         capture_output=True,
@@ -111,6 +128,8 @@ def main() -> None:
     runs = Path(args.runs).resolve()
     args.data = str(Path(args.data).resolve())
     names = {"before": runs / f"before-{sha[:7]}", "after": runs / "after"}
+    if any(p.exists() for p in names.values()):
+        ap.error(f"{runs} holds runs already: both runs start here from nothing")
     seconds = {k: [] for k in names}
     from tqdm import tqdm
 
@@ -132,31 +151,43 @@ def main() -> None:
                         raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
                     # older versions report this process's time as `seconds`
                     seconds[k].append(done.get("seconds_this_process", done["seconds"]))
+                report(args, sha, names, seconds, args.steps // args.chunk)
         finally:
             subprocess.run(
                 ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
             )
-    curves = {k: losses(p) for k, p in names.items()}
+
+
+def report(args, sha: str, names: dict, seconds: dict, chunks: int, command=None) -> None:
+    """Write what the chunks so far show (a stopped run still leaves its numbers)."""
+    from _timing import write_result
+
+    n = min(len(v) for v in seconds.values())
+    curves = {}
+    for k, p in names.items():  # both up to the last step both have finished
+        c = losses(p)
+        keep = [i for i, s in enumerate(c["step"]) if s <= n * args.chunk]
+        curves[k] = {key: [v[i] for i in keep] for key, v in c.items()}
     figure = Path(args.out).with_suffix(".png")
     plot({f"before ({sha[:7]})": curves["before"], "after": curves["after"]}, figure)
     doc = {
-        "command": "python benchmarks/train_wall.py " + shlex.join(sys.argv[1:]),
+        "command": command or "python benchmarks/train_wall.py " + shlex.join(sys.argv[1:]),
         "baseline": sha,
         "steps": args.steps,
+        "steps_done": n * args.chunk,
+        "complete": n == chunks,
         "chunk": args.chunk,
         "seed": args.seed,
         "data": args.data,
-        "train_seconds": {k: sum(v) for k, v in seconds.items()},
+        "train_seconds": {k: sum(v[:n]) for k, v in seconds.items()},
         "chunk_seconds": seconds,
-        "speedup": sum(seconds["before"]) / sum(seconds["after"]),
-        "final_loss_mean_last_500": {
-            k: {key: sum(c[key][-50:]) / len(c[key][-50:]) for key in ("loss", "loss_z", "loss_a")}
+        "speedup": sum(seconds["before"][:n]) / sum(seconds["after"][:n]),
+        "loss_mean_last_500_steps": {
+            k: {key: sum(c[key][-50:]) / len(c[key][-50:]) for key in TERMS}
             for k, c in curves.items()
         },
         "figure": str(figure),
     }
-    from _timing import write_result
-
     write_result(args.out, doc)
 
 

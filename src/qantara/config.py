@@ -59,7 +59,7 @@ class TrainConfig:
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     # the predictor's attention in training: the library's fused kernel (flash attention on
     # CUDA) or explicit scores with autograd's backward; auto = fused on CUDA, explicit on a
-    # CPU, where it is the faster at both presets (`kernels` in results/train-throughput.json)
+    # CPU, the faster there (results/attention-kernels.json)
     attention_kernel: Literal["auto", "explicit", "fused"] = "auto"
 
 

@@ -1,11 +1,12 @@
 """Attention heads from the qkv projection in one op with a hand-written backward.
 
 QK-norm and RoPE on a (B, N, 3, h, dh) projection are a dozen elementwise ops, each
-with its own autograd node, plus the split, stack and transposes around them: at the
-paper preset they were ~40% of the predictor's training step on a CPU (every op reads
-and writes a 21 MB tensor for 2 x 64 features of work). Here the forward is four passes
-and the backward six, writing each gradient once into one (B, N, 3, h, dh) buffer.
-`tests/test_predictor_reference.py` checks values and gradients against the plain model.
+its own autograd node, plus the split, stack and transposes around them; on a CPU each
+is a pass over a 21 MB tensor at the paper preset for 64 features of work, and a
+profile of the paper predictor's training step put them at a third of it. Here the
+forward is five passes and the backward about ten, with each gradient written once
+into one (B, N, 3, h, dh) buffer. `tests/test_predictor_reference.py` checks values
+and gradients against plain ops and the whole predictor against the plain model.
 """
 
 from __future__ import annotations

@@ -1,0 +1,90 @@
+"""Which attention kernel trains faster on this machine: the library's fused kernel or
+explicit scores with autograd's backward (`train.attention_kernel`), fp32.
+
+    python benchmarks/attention_kernels.py [--repeats 5] [--out results/attention-kernels.json]
+
+Times the paper predictor's training step (B = 128 clips x 5 modes, from latents) and
+the cpu preset's full training step with each kernel, interleaved repeat by repeat in
+one process (this host's speed drifts by tens of percent over minutes, so two kernels
+timed one after the other compare the host as much as the kernels).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _timing import write_result  # noqa: E402
+from train_throughput import _paper_predictor_step  # noqa: E402
+
+KERNELS = ("explicit", "fused")
+
+
+def cpu_preset_step(kernel: str):
+    """One cpu-preset training step (encoder, all losses, AdamW) with `kernel`."""
+    from qantara.config import preset
+    from qantara.model.world_model import WorldModel
+    from qantara.train.loop import step_generator
+    from qantara.train.objective import compute_losses
+    from qantara.train.optim import make_optimizer
+
+    torch.manual_seed(0)
+    cfg = preset("cpu").with_action_dim(2)
+    cfg.train.attention_kernel = kernel
+    B, S = cfg.train.batch_size, cfg.encoder.image_size
+    model = WorldModel(cfg)
+    opt = make_optimizer(model, cfg.train)
+    batch = {
+        "pixels": torch.randint(0, 255, (B, cfg.num_frames, S, S, 3), dtype=torch.uint8),
+        "action": torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim),
+    }
+
+    def one():
+        loss = compute_losses(model, batch, cfg, step_generator(0, 0), B, 0, 1)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    return one
+
+
+def interleaved(steps: dict, repeats: int) -> dict:
+    """Seconds per call of each callable, median over repeats, alternating."""
+    times = {k: [] for k in steps}
+    for fn in steps.values():  # warm-up
+        fn()
+    for r in range(repeats):
+        order = list(steps) if r % 2 == 0 else list(steps)[::-1]
+        for k in order:
+            t0 = time.perf_counter()
+            steps[k]()
+            times[k].append(time.perf_counter() - t0)
+    return {k: {"median_s": statistics.median(v), "runs_s": v} for k, v in times.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default="results/attention-kernels.json")
+    args = ap.parse_args()
+    doc = {
+        "command": "python benchmarks/attention_kernels.py " + shlex.join(sys.argv[1:]),
+        "torch_threads": torch.get_num_threads(),
+    }
+    paper = interleaved({k: _paper_predictor_step("fp32", k)[0] for k in KERNELS}, args.repeats)
+    cpu = interleaved({k: cpu_preset_step(k) for k in KERNELS}, 3 * args.repeats)
+    for name, row in (("paper_predictor_step", paper), ("cpu_preset_step", cpu)):
+        row["explicit_over_fused"] = row["explicit"]["median_s"] / row["fused"]["median_s"]
+        doc[name] = row
+    write_result(args.out, doc)
+
+
+if __name__ == "__main__":
+    main()

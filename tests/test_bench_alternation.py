@@ -1,0 +1,32 @@
+"""The speed benchmarks alternate what they compare (this host drifts by tens of percent
+within minutes): their helpers pick medians across rounds and alternate the order."""
+
+from .conftest import load_benchmark
+
+
+def test_median_round_takes_each_rows_median_round():
+    tt = load_benchmark("train_throughput")
+    rounds = [
+        {
+            "package": "p",
+            "cpu_preset_step": [{"precision": "fp32", "seconds_per_step": s}],
+            "paper_predictor": [{"precision": "fp32", "fwd_bwd_ms": ms}],
+            "cpu_preset_step_without_decoder": {"seconds_per_step": s / 2},
+        }
+        for s, ms in ((0.5, 900.0), (0.3, 1100.0), (0.4, 1000.0))
+    ]
+    doc = tt.median_round(rounds)
+    assert doc["cpu_preset_step"][0]["seconds_per_step"] == 0.4
+    assert doc["paper_predictor"][0]["fwd_bwd_ms"] == 1000.0  # per row, not the same round
+    assert doc["cpu_preset_step_without_decoder"]["seconds_per_step"] == 0.2
+    assert doc["package"] == "p"
+
+
+def test_interleaved_alternates_the_order_and_reports_medians():
+    ak = load_benchmark("attention_kernels")
+    calls = []
+    steps = {"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}
+    out = ak.interleaved(steps, repeats=3)
+    assert calls == ["a", "b", "a", "b", "b", "a", "a", "b"]  # warm-up, then alternating
+    assert set(out) == {"a", "b"} and all(len(out[k]["runs_s"]) == 3 for k in out)
+    assert all(out[k]["median_s"] == sorted(out[k]["runs_s"])[1] for k in out)
