@@ -3,8 +3,11 @@ noisy), which precisions this CPU is worth timing in, and writing a result file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import statistics
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -64,3 +67,23 @@ def write_result(path, doc: dict) -> None:
     doc = {**doc, "provenance": provenance(doc.get("command"))}
     atomic.write_json(path, doc)
     print(json.dumps(doc, indent=2))
+
+
+@contextlib.contextmanager
+def worktree(rev: str):
+    """Commit `rev` of this repository checked out in a temporary git worktree (removed
+    afterwards): yields (full sha, the tree's path); its parent is scratch space."""
+    root = Path(__file__).resolve().parents[1]
+    git = ["git", "-C", str(root)]
+    sha = subprocess.run(
+        [*git, "rev-parse", rev], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(
+            [*git, "worktree", "add", "--detach", str(tree), sha], check=True, capture_output=True
+        )
+        try:
+            yield sha, tree
+        finally:
+            subprocess.run([*git, "worktree", "remove", "--force", str(tree)], check=False)

@@ -22,37 +22,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _timing import write_result  # noqa: E402
-from train_throughput import _paper_predictor_step  # noqa: E402
+from train_throughput import _cpu_preset_step, _paper_predictor_step  # noqa: E402
 
 KERNELS = ("explicit", "fused")
-
-
-def cpu_preset_step(kernel: str):
-    """One cpu-preset training step (encoder, all losses, AdamW) with `kernel`."""
-    from qantara.config import preset
-    from qantara.model.world_model import WorldModel
-    from qantara.train.loop import step_generator
-    from qantara.train.objective import compute_losses
-    from qantara.train.optim import make_optimizer
-
-    torch.manual_seed(0)
-    cfg = preset("cpu").with_action_dim(2)
-    cfg.train.attention_kernel = kernel
-    B, S = cfg.train.batch_size, cfg.encoder.image_size
-    model = WorldModel(cfg)
-    opt = make_optimizer(model, cfg.train)
-    batch = {
-        "pixels": torch.randint(0, 255, (B, cfg.num_frames, S, S, 3), dtype=torch.uint8),
-        "action": torch.randn(B, cfg.num_frames - 1, cfg.predictor.action_dim),
-    }
-
-    def one():
-        loss = compute_losses(model, batch, cfg, step_generator(0, 0), B, 0, 1)["loss"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    return one
 
 
 def interleaved(steps: dict, repeats: int) -> dict:
@@ -79,7 +51,7 @@ def main() -> None:
         "torch_threads": torch.get_num_threads(),
     }
     paper = interleaved({k: _paper_predictor_step("fp32", k)[0] for k in KERNELS}, args.repeats)
-    cpu = interleaved({k: cpu_preset_step(k) for k in KERNELS}, 3 * args.repeats)
+    cpu = interleaved({k: _cpu_preset_step("fp32", kernel=k)[0] for k in KERNELS}, 3 * args.repeats)
     for name, row in (("paper_predictor_step", paper), ("cpu_preset_step", cpu)):
         row["explicit_over_fused"] = row["explicit"]["median_s"] / row["fused"]["median_s"]
         doc[name] = row

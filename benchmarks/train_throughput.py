@@ -30,14 +30,13 @@ import resource
 import shlex
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import cpu_flags, median_seconds, precisions  # noqa: E402
+from _timing import cpu_flags, median_seconds, precisions, worktree  # noqa: E402
 
 
 def _optimizer(model, cfg):
@@ -53,9 +52,10 @@ def _autocast(precision: str):
     return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
-def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
-    """One cpu-preset training step: encode 64 clips x 4 frames, all losses, AdamW
-    (decoder=False: without the visualisation decoder's share, where the preset has one)."""
+def _cpu_preset_step(precision: str, decoder: bool = True, kernel: str | None = None):
+    """One cpu-preset training step as a callable: encode 64 clips x 4 frames, all losses,
+    AdamW (decoder=False: without the visualisation decoder's share; kernel None: the
+    version's own attention kernel). Returns (step, model, batch size)."""
     from qantara.config import preset
     from qantara.model.world_model import WorldModel
     from qantara.train.loop import step_generator
@@ -65,6 +65,8 @@ def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
     cfg = preset("cpu").with_action_dim(2)
     if not decoder:
         cfg.objective.w_decoder = 0.0
+    if kernel:
+        cfg.train.attention_kernel = kernel
     B, S = cfg.train.batch_size, cfg.encoder.image_size
     model = WorldModel(cfg)
     opt = _optimizer(model, cfg)
@@ -82,6 +84,12 @@ def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
         opt.step()
         step[0] += 1
 
+    return one, model, B
+
+
+def full_step(precision: str, repeats: int, decoder: bool = True) -> dict:
+    """The cpu preset's training step, timed."""
+    one, model, B = _cpu_preset_step(precision, decoder)
     sec = median_seconds(one, repeats=repeats, warmup=2)
     return {
         "precision": precision,
@@ -195,30 +203,17 @@ def measure(repeats: int, labels: list[str]) -> dict:
 def baseline_worker(rev: str, repeats: int, labels: list[str]):
     """A callable that runs `measure` of commit `rev` (checked out once in a temporary
     worktree) by this file in worker mode, in its own process, and returns its doc."""
-    sha = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", rev], capture_output=True, text=True, check=True
-    ).stdout.strip()
-    with tempfile.TemporaryDirectory() as tmp:
-        tree, out = Path(tmp) / "tree", Path(tmp) / "out.json"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
-            check=True,
-            capture_output=True,
-        )
+    with worktree(rev) as (sha, tree):
+        out = tree.parent / "out.json"
 
         def run() -> dict:
             env = {**os.environ, "PYTHONPATH": str(tree / "src")}
             cmd = [sys.executable, __file__, "--worker", str(out), "--repeats", str(repeats)]
             cmd += ["--precisions", *labels]
-            subprocess.run(cmd, check=True, env=env, cwd=tmp)
+            subprocess.run(cmd, check=True, env=env, cwd=tree.parent)
             return {"commit": sha, **json.loads(out.read_text())}
 
-        try:
-            yield run
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
-            )
+        yield run
 
 
 def median_round(docs: list[dict]) -> dict:

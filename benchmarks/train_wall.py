@@ -21,7 +21,6 @@ import os
 import shlex
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,43 +118,26 @@ def main() -> None:
         ap.error("--baseline and --data are required")
     if args.steps % args.chunk:  # a chunk ends on a checkpoint: training saves its last step
         ap.error("--chunk must divide --steps")
-    sha = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", args.baseline],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
     runs = Path(args.runs).resolve()
     args.data = str(Path(args.data).resolve())
-    names = {"before": runs / f"before-{sha[:7]}", "after": runs / "after"}
-    if any(p.exists() for p in names.values()):
-        ap.error(f"{runs} holds runs already: both runs start here from nothing")
-    seconds = {k: [] for k in names}
+    from _timing import worktree  # here, not at the top: a worker runs an older package
     from tqdm import tqdm
 
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        tree = tmp / "tree"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
-            check=True,
-            capture_output=True,
-        )
+    with worktree(args.baseline) as (sha, tree):
+        names = {"before": runs / f"before-{sha[:7]}", "after": runs / "after"}
+        if any(p.exists() for p in names.values()):
+            ap.error(f"{runs} holds runs already: both runs start here from nothing")
+        seconds = {k: [] for k in names}
         srcs = {"before": tree / "src", "after": ROOT / "src"}
-        try:
-            for c in tqdm(range(args.steps // args.chunk), desc="chunks"):
-                order = ["before", "after"] if c % 2 == 0 else ["after", "before"]
-                for k in order:
-                    done = run_chunk(srcs[k], names[k], args, tmp)
-                    if Path(done["package"]) != srcs[k] / "qantara":
-                        raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
-                    # older versions report this process's time as `seconds`
-                    seconds[k].append(done.get("seconds_this_process", done["seconds"]))
-                report(args, sha, names, seconds, args.steps // args.chunk)
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False
-            )
+        for c in tqdm(range(args.steps // args.chunk), desc="chunks"):
+            order = ["before", "after"] if c % 2 == 0 else ["after", "before"]
+            for k in order:
+                done = run_chunk(srcs[k], names[k], args, tree.parent)
+                if Path(done["package"]) != srcs[k] / "qantara":
+                    raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
+                # older versions report this process's time as `seconds`
+                seconds[k].append(done.get("seconds_this_process", done["seconds"]))
+            report(args, sha, names, seconds, args.steps // args.chunk)
 
 
 def report(args, sha: str, names: dict, seconds: dict, chunks: int, command=None) -> None:
