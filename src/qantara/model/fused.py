@@ -36,6 +36,7 @@ class QKVHeads(torch.autograd.Function):
         out[2].copy_(x[:, :, 2].transpose(1, 2))
         ctx.save_for_backward(qkv, r, weight, rotation)
         ctx.heads = heads
+        ctx.set_materialize_grads(False)  # an unused output's gradient comes as None
         return out[0], out[1], out[2]
 
     @staticmethod
@@ -45,16 +46,20 @@ class QKVHeads(torch.autograd.Function):
         B, N, _ = qkv.shape
         x = qkv.float().view(B, N, 3, ctx.heads, -1)
         grad = torch.empty_like(x)  # (B, N, 3, h, dh), the one buffer every piece lands in
-        zero = x.new_zeros(()).expand(B, ctx.heads, N, x.shape[-1])
-        grad[:, :, 2] = (zero if gv is None else gv).transpose(1, 2)
+        if gv is None:
+            grad[:, :, 2] = 0
+        else:
+            grad[:, :, 2] = gv.transpose(1, 2)
         # g (B, N, 2, h, dh): q's and k's gradients with the rotation undone (its inverse
         # is its conjugate), each written once into its half
         g = torch.empty_like(x[:, :, :2])
         unrotate = rotation[:, None].conj()  # (N, 1, dh/2)
         for i, gi in enumerate((gq, gk)):
-            gi = zero if gi is None else gi if gi.stride(-1) == 1 else gi.contiguous()
-            src = _complex(gi.transpose(1, 2))
-            torch.mul(src, unrotate, out=_complex(g[:, :, i]))
+            if gi is None:
+                g[:, :, i] = 0
+                continue
+            gi = gi if gi.stride(-1) == 1 else gi.contiguous()
+            torch.mul(_complex(gi.transpose(1, 2)), unrotate, out=_complex(g[:, :, i]))
         xhat = x[:, :, :2] * r
         prod = torch.empty_like(xhat)
         torch.mul(g, xhat, out=prod)  # contiguous, so the sum over rows below is fast
