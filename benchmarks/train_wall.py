@@ -1,7 +1,9 @@
 """A whole training run's wall time, this code against an earlier commit's, on one host.
 
     python benchmarks/train_wall.py --baseline 52caa8e --data data/tworoom-cpu.h5 \
-        [--steps 5000] [--chunk 500] [--seed 11] [--out results/tworoom-train-wall.json]
+        [--after REV] [--steps 5000] [--chunk 500] [--seed 11] \
+        [--out results/tworoom-train-wall.json]
+    python benchmarks/train_wall.py --continue [--after REV]   # a stopped one, from --out
 
 Both runs are `qantara train --preset cpu --steps STEPS --seed SEED --resume` of their
 version (the earlier one from a temporary git worktree), trained in alternating chunks of
@@ -10,11 +12,16 @@ tests/test_kill_resume.py): this host's speed drifts by tens of percent over min
 and alternating makes the drift fall on both runs alike. The wall time of a run is the
 sum of its chunks' training time (`seconds_this_process` of each chunk's summary, which
 excludes start-up). Both loss curves go into one plot beside the JSON.
+
+`--after REV` runs the later version from a worktree too (default: this checkout), so
+the checkout can change while a run goes on. `--continue` goes on with a stopped run
+from its JSON's chunks, in the same alternation, each version from the commit it ran.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -60,6 +67,11 @@ def run_chunk(src: Path, run: Path, args, tmp: Path) -> dict:
     return json.loads(out.read_text())
 
 
+def _sha(rev: str) -> str:
+    git = ["git", "-C", str(ROOT), "rev-parse", rev]
+    return subprocess.run(git, capture_output=True, text=True, check=True).stdout.strip()
+
+
 def losses(run: Path) -> dict:
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     return {k: [float(r[k]) for r in rows] for k in ("step", *TERMS)}
@@ -92,6 +104,10 @@ def plot(curves: dict, path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--baseline", required=False, help="the earlier commit")
+    ap.add_argument("--after", default=None, help="the later commit (default: this checkout)")
+    ap.add_argument(
+        "--continue", dest="resume", action="store_true", help="go on with --out's stopped run"
+    )
     ap.add_argument("--data")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--chunk", type=int, default=500)
@@ -106,14 +122,20 @@ def main() -> None:
     args = ap.parse_args()
     if args.worker:
         return worker(args)
+    old = json.loads(Path(args.out).read_text()) if args.report_only or args.resume else None
+    if old:  # the stopped run's settings win; its chunk times so far are kept
+        for key in ("baseline", "steps", "chunk", "seed", "data"):
+            setattr(args, key, old[key])
+        if old.get("after") and args.after and old["after"] != _sha(args.after):
+            ap.error(f"{args.out} ran after = {old['after'][:7]}, not {args.after}")
+        args.after = args.after or old.get("after")
     if args.report_only:  # e.g. after a stop: the chunk times so far, both runs' curves
-        old = json.loads(Path(args.out).read_text())
         names = {"before": Path(args.runs) / f"before-{old['baseline'][:7]}"}
         names["after"] = Path(args.runs) / "after"
-        for key in ("steps", "chunk", "seed", "data"):
-            setattr(args, key, old[key])
         chunks = args.steps // args.chunk
-        return report(args, old["baseline"], names, old["chunk_seconds"], chunks, old["command"])
+        return report(
+            args, old["baseline"], names, old["chunk_seconds"], chunks, old["command"], old
+        )
     if not args.baseline or not args.data:
         ap.error("--baseline and --data are required")
     if args.steps % args.chunk:  # a chunk ends on a checkpoint: training saves its last step
@@ -123,25 +145,40 @@ def main() -> None:
     from _timing import worktree  # here, not at the top: a worker runs an older package
     from tqdm import tqdm
 
-    with worktree(args.baseline) as (sha, tree):
+    with contextlib.ExitStack() as stack:
+        sha, tree = stack.enter_context(worktree(args.baseline))
         names = {"before": runs / f"before-{sha[:7]}", "after": runs / "after"}
-        if any(p.exists() for p in names.values()):
-            ap.error(f"{runs} holds runs already: both runs start here from nothing")
-        seconds = {k: [] for k in names}
         srcs = {"before": tree / "src", "after": ROOT / "src"}
-        for c in tqdm(range(args.steps // args.chunk), desc="chunks"):
+        if args.after:
+            args.after, after_tree = stack.enter_context(worktree(args.after))
+            srcs["after"] = after_tree / "src"
+        if old:
+            seconds = {k: list(v) for k, v in old["chunk_seconds"].items()}
+            if not all(p.exists() for p in names.values()):
+                ap.error(f"--continue needs both runs in {runs}")
+        else:
+            seconds = {k: [] for k in names}
+            if any(p.exists() for p in names.values()):
+                ap.error(f"{runs} holds runs already: both runs start here from nothing")
+        first = min(len(v) for v in seconds.values())
+        chunks = args.steps // args.chunk
+        for c in tqdm(range(first, chunks), desc="chunks", initial=first, total=chunks):
             order = ["before", "after"] if c % 2 == 0 else ["after", "before"]
             for k in order:
+                if len(seconds[k]) > c:  # this version finished chunk c before the stop
+                    continue
                 done = run_chunk(srcs[k], names[k], args, tree.parent)
                 if Path(done["package"]) != srcs[k] / "qantara":
                     raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
                 # older versions report this process's time as `seconds`
                 seconds[k].append(done.get("seconds_this_process", done["seconds"]))
-            report(args, sha, names, seconds, args.steps // args.chunk)
+            command = old["command"] if old else None
+            report(args, sha, names, seconds, chunks, command, old)
 
 
-def report(args, sha: str, names: dict, seconds: dict, chunks: int, command=None) -> None:
-    """Write what the chunks so far show (a stopped run still leaves its numbers)."""
+def report(args, sha, names, seconds, chunks, command=None, old=None) -> None:
+    """Write what the chunks so far show (a stopped run still leaves its numbers); `old`,
+    a stopped run's JSON, keeps its first command and lists the ones that continued it."""
     from _timing import write_result
 
     n = min(len(v) for v in seconds.values())
@@ -155,6 +192,7 @@ def report(args, sha: str, names: dict, seconds: dict, chunks: int, command=None
     doc = {
         "command": command or "python benchmarks/train_wall.py " + shlex.join(sys.argv[1:]),
         "baseline": sha,
+        "after": args.after,
         "steps": args.steps,
         "steps_done": n * args.chunk,
         "complete": n == chunks,
@@ -170,6 +208,11 @@ def report(args, sha: str, names: dict, seconds: dict, chunks: int, command=None
         },
         "figure": str(figure),
     }
+    continued = list((old or {}).get("continued_by", []))
+    if args.resume:
+        continued.append("python benchmarks/train_wall.py " + shlex.join(sys.argv[1:]))
+    if continued:
+        doc["continued_by"] = continued
     write_result(args.out, doc)
 
 
