@@ -35,6 +35,20 @@ def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
     return statistics.median(times)
 
 
+def interleaved(steps: dict, repeats: int) -> dict:
+    """Seconds per call of each callable, median over repeats, alternating."""
+    times = {k: [] for k in steps}
+    for fn in steps.values():  # warm-up
+        fn()
+    for r in range(repeats):
+        order = list(steps) if r % 2 == 0 else list(steps)[::-1]
+        for k in order:
+            t0 = time.perf_counter()
+            steps[k]()
+            times[k].append(time.perf_counter() - t0)
+    return {k: {"median_s": statistics.median(v), "runs_s": v} for k, v in times.items()}
+
+
 CONFIG_FLAGS: list[str] = []  # --section.key VALUE flags given to the benchmark
 
 

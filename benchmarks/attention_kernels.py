@@ -13,32 +13,16 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _timing import write_result  # noqa: E402
+from _timing import interleaved, write_result  # noqa: E402
 from train_throughput import _cpu_preset_step, _paper_predictor_step  # noqa: E402
 
 KERNELS = ("explicit", "fused")
-
-
-def interleaved(steps: dict, repeats: int) -> dict:
-    """Seconds per call of each callable, median over repeats, alternating."""
-    times = {k: [] for k in steps}
-    for fn in steps.values():  # warm-up
-        fn()
-    for r in range(repeats):
-        order = list(steps) if r % 2 == 0 else list(steps)[::-1]
-        for k in order:
-            t0 = time.perf_counter()
-            steps[k]()
-            times[k].append(time.perf_counter() - t0)
-    return {k: {"median_s": statistics.median(v), "runs_s": v} for k, v in times.items()}
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every file in results/, in the order it was made on the 2-core CPU machine.
-# About 31.5 hours in all; each step can be run on its own. Safe to run again: every
+# About 31 hours in all; each step can be run on its own. Safe to run again: every
 # step overwrites its own outputs (atomically) and nothing depends on a previous run.
 #
 #   bash benchmarks/reproduce.sh                      # the recorded results
@@ -151,7 +151,7 @@ $P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_
   --out "$R/planning-lockstep.json"
 $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
   --out "$R/rows-per-call.json"
-$P benchmarks/compile_cpu.py --preset cpu --repeats $REPEATS_SHORT --out "$R/compile-cpu.json"
+$P benchmarks/compile_cpu.py --presets cpu paper --repeats $REPEATS --out "$R/compile-cpu.json"
 # training speed (issue 19): the step against the commit before the fused qkv op, rounds
 # alternating; the attention kernels interleaved; a whole Two-Room run against the code
 # before issue 19's speed work, in alternating chunks. The *-xeon.json files are the same

@@ -1,3 +1,4 @@
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -564,3 +565,30 @@ def test_frames_the_policy_does_not_read_are_not_drawn_and_nothing_changes(parad
         np.testing.assert_array_equal(a, b)
     assert lazy["success"].tolist() == eager["success"].tolist()
     assert lazy_draws < eager_draws
+
+
+def test_compiled_policy_plans_as_the_eager_one_and_keeps_its_code_on_disk(monkeypatch, tmp_path):
+    """plan.compile: the same plans as eager (every paradigm that runs blocks), the
+    model's own predictor left eager, the generated code in TORCHINDUCTOR_CACHE_DIR."""
+    from qantara.config import apply_plan
+    from qantara.errors import ConfigError
+    from qantara.infer.compiled import cache_dir
+
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(tmp_path / "inductor"))
+    model, cfg = _random_model(6)
+    px = torch.randint(0, 255, (2, 64, 64, 3), dtype=torch.uint8).numpy()
+    for name in ("cem", "bc"):
+        plans = []
+        for flag in (False, True):
+            c = apply_plan(copy.deepcopy(cfg), {"compile": flag})
+            pol = Policy(model, c, _norm(2), name)
+            assert (pol.paradigm.predictor is model.predictor) == (not flag)
+            pol.reset(2, seed=4)
+            pol.act(px, px)
+            plans.append(pol.executed)
+        torch.testing.assert_close(plans[1], plans[0], atol=1e-5, rtol=0)
+    assert cache_dir() == tmp_path / "inductor"
+    assert any(p.is_file() for p in cache_dir().rglob("*"))
+    assert all("forward" not in vars(b) for b in model.predictor.blocks)  # left eager
+    with pytest.raises(ConfigError, match="plan.compile"):
+        apply_plan(cfg, {"compile": "yes"})

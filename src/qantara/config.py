@@ -88,6 +88,9 @@ class PlanConfig:
     max_rows: int = 32768  # cap on predictor rows per call (memory)
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # predictor at inference (auto: bf16
     # on CUDA and on CPUs with bf16 matrix units, else fp32)
+    # the predictor's blocks through inductor (infer/compiled.py), its code cached on disk:
+    # opt-in, as it pays on some CPUs only (results/compile-cpu.json)
+    compile: bool = False
 
     def resolved(self, env: str | None) -> PlanConfig:
         """Every None filled from the env's defaults (or the fallback); self if none is."""
@@ -121,6 +124,8 @@ class PlanConfig:
             raise ConfigError(
                 f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.precision!r}"
             )
+        if not isinstance(self.compile, bool):
+            raise ConfigError(f"plan.compile must be true or false, got {self.compile!r}")
 
 
 @dataclass

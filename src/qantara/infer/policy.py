@@ -24,6 +24,7 @@ from ..model.predictor import index_cache
 from ..model.world_model import MODEL_PARADIGMS, WorldModel
 from ..normaliser import Normaliser
 from .cem import cem
+from .compiled import compiled
 from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_actions
 
 CPU_ROWS_PER_CALL = 3000
@@ -290,9 +291,10 @@ class Policy:
         self.cfg, self.norm, self.device = cfg, normaliser, device
         plan = (plan or cfg.plan).resolved(None)  # a loaded checkpoint's plan is resolved already
         self.dtype = inference_dtype(plan.precision, device, kind.large_calls)
-        self.paradigm = kind(
-            self.model, plan, cached and kind.cache_pays, predictor_in(self.model, self.dtype)
-        )
+        predictor = predictor_in(self.model, self.dtype)
+        if plan.compile and cfg.model == "qantara":
+            predictor = compiled(predictor)
+        self.paradigm = kind(self.model, plan, cached and kind.cache_pays, predictor)
         self.low = None if action_low is None else np.asarray(action_low, np.float32)
         self.high = None if action_high is None else np.asarray(action_high, np.float32)
         self.reset(0)

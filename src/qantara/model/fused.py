@@ -29,14 +29,20 @@ class QKVHeads(torch.autograd.Function):
         r = torch.linalg.vector_norm(qk, dim=-1, keepdim=True).div_(dh**0.5).square_()
         r = r.add_(eps).rsqrt_()  # (B, N, 2, h, 1)
         y = (qk * r).mul_(weight)
-        out = torch.empty(3, B, heads, N, dh, dtype=torch.float32, device=qkv.device)
         rot = rotation[:, None, None]  # (N, 1, 1, dh/2)
-        target = _complex(out[:2].permute(1, 3, 0, 2, 4))  # q, k in (B, N, 2, h, dh) order
-        torch.mul(_complex(y), rot, out=target)
-        out[2].copy_(x[:, :, 2].transpose(1, 2))
         ctx.save_for_backward(qkv, r, weight, rotation)
         ctx.heads = heads
         ctx.set_materialize_grads(False)  # an unused output's gradient comes as None
+        if torch.compiler.is_compiling():
+            # the same rotation, written out functionally: inductor cannot write into a
+            # complex view of a buffer (it returns garbage), and fuses the copies anyway
+            qk_out = torch.view_as_real(_complex(y) * rot).flatten(-2)
+            q, k = qk_out.permute(2, 0, 3, 1, 4).contiguous()
+            return q, k, x[:, :, 2].transpose(1, 2).contiguous()
+        out = torch.empty(3, B, heads, N, dh, dtype=torch.float32, device=qkv.device)
+        target = _complex(out[:2].permute(1, 3, 0, 2, 4))  # q, k in (B, N, 2, h, dh) order
+        torch.mul(_complex(y), rot, out=target)
+        out[2].copy_(x[:, :, 2].transpose(1, 2))
         return out[0], out[1], out[2]
 
     @staticmethod
