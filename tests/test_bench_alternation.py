@@ -30,3 +30,12 @@ def test_interleaved_alternates_the_order_and_reports_medians():
     assert calls == ["a", "b", "a", "b", "b", "a", "a", "b"]  # warm-up, then alternating
     assert set(out) == {"a", "b"} and all(len(out[k]["runs_s"]) == 3 for k in out)
     assert all(out[k]["median_s"] == sorted(out[k]["runs_s"])[1] for k in out)
+
+
+def test_versus_reports_every_timing_leaf_by_preset_as_the_median_of_rounds():
+    versus = load_benchmark("versus")
+    rounds = [
+        {"results": [{"preset": "cpu", "cem": {"full_ms": t, "gflop": 3.0}}], "wall_s": 2 * t}
+        for t in (3.0, 1.0, 2.0)
+    ]
+    assert versus.median_leaves(rounds) == {"results.cpu.cem.full_ms": 2.0, "wall_s": 4.0}

@@ -55,8 +55,10 @@ class Spy(torch.nn.Module):
         self.cfg = type("C", (), {"action_dim": A, "latent_dim": D})()
         self.v, self.shift, self.calls = velocity, z_shift, []
 
-    def full(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, kernel=None):
-        return self(a_slots, z_slots, tau_a, tau_z, z_prev)  # the uncached path
+    def full(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, kernel=None, only=None):
+        self.only = only  # which output the caller asked for
+        v, z = self(a_slots, z_slots, tau_a, tau_z, z_prev)  # the uncached path
+        return (None if only == "state" else v), (None if only == "action" else z)
 
     def forward(self, a_slots, z_slots, tau_a, tau_z, z_prev=None, **kw):
         self.calls.append(

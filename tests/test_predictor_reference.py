@@ -161,3 +161,37 @@ def test_fused_qkv_heads_match_the_plain_ops(used):
     for a, b in zip(out_f + grad_f, out_p + grad_p):
         torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
     assert all(o.is_contiguous() for o in out_f)
+
+
+@pytest.mark.parametrize("split", [True, False])
+@pytest.mark.parametrize("kernel", ["explicit", "fused"])
+def test_one_output_queries_equal_the_last_block_of_every_output(split, kernel):
+    """only="action" / "state" runs the last layer on one query: the same numbers as the
+    last block's outputs of the whole call, uncached and after a cache."""
+    torch.manual_seed(1)
+    cfg = tiny_config()
+    cfg.predictor.split_attention = split
+    pred = randomise_zero_init(WorldModel(cfg).predictor).eval()
+    B, n, D, A = 5, 4, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    a, z, zp = torch.randn(B, n, A), torch.randn(B, n, D), torch.randn(B, n, D)
+    ta, tz = torch.rand(B, n), torch.rand(B, n)
+    with torch.no_grad():
+        v_all, z_all = pred.full(a, z, ta, tz, z_prev=zp, kernel=kernel)
+        v_one, none_z = pred.full(a, z, ta, tz, z_prev=zp, kernel=kernel, only="action")
+        none_v, z_one = pred.full(a, z, ta, tz, z_prev=zp, kernel=kernel, only="state")
+        assert none_z is None and none_v is None
+        torch.testing.assert_close(v_one, v_all[:, -1:], atol=1e-6, rtol=1e-5)
+        torch.testing.assert_close(z_one, z_all[:, -1:], atol=1e-6, rtol=1e-5)
+        # after a cache of the first n - 1 blocks: the target block alone
+        ones = torch.ones(B, n - 1)
+        cache = pred.context_cache(a[:, :-1], z[:, :-1], ones)
+        ta2, tz2 = torch.cat([ones, ta[:, -1:]], 1), torch.cat([ones, tz[:, -1:]], 1)
+        v_all, z_all = pred.full(a, z, ta2, tz2, z_prev=zp, kernel="explicit")
+        last = (a[:, -1:], z[:, -1:], ta[:, -1:], tz[:, -1:])
+        kw = {"cache": cache, "first_block": n - 1, "z_prev": zp[:, -1:]}
+        v_c, _ = pred.extend(*last, **kw, only="action")
+        _, z_c = pred.extend(*last, **kw, only="state")
+        torch.testing.assert_close(v_c, v_all[:, -1:], atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(z_c, z_all[:, -1:], atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="only"):
+        pred.full(a, z, ta, tz, z_prev=zp, only="both")

@@ -49,10 +49,13 @@ def query_target(
     z_in: torch.Tensor,
     tau_a: float,
     tau_z: float,
-) -> tuple[torch.Tensor, torch.Tensor]:
+    only: str | None = None,
+) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """One predictor call on target block h. a_in (R, A), z_in (R, D) -> v_a (R, A), z_hat (R, D).
 
-    z_hat is anchored on z_t = the last clean latent of the window.
+    z_hat is anchored on z_t = the last clean latent of the window. only="action" or
+    "state" computes just that output (the other is None): the last layer then runs one
+    query instead of every token's (`Predictor.forward`), exact.
     """
     # taus stay float32 whatever the weights' precision: the time embedding scales them
     # by 1000, and a bf16 tau such as 1/3 would be off by a sizeable phase
@@ -69,8 +72,9 @@ def query_target(
             cache=ctx.cache,
             first_block=ctx.length,
             z_prev=z_t[:, None],
+            only=only,
         )
-        return v[:, 0], zh[:, 0]
+        return _last(v), _last(zh)
     h = ctx.length
     a_slots = torch.cat([torch.zeros_like(a_in[:, None]), ctx.a, a_in[:, None]], 1)
     z_slots = torch.cat([ctx.z, z_in[:, None]], 1)
@@ -78,8 +82,13 @@ def query_target(
     tz = torch.ones(1, h + 1, device=dev, dtype=dt)
     ta[:, -1], tz[:, -1] = tau_a, tau_z
     z_prev = torch.cat([ctx.z[:, :1], ctx.z], 1)
-    v, zh = predictor.full(a_slots, z_slots, ta, tz, z_prev=z_prev, kernel="explicit")
-    return v[:, -1], zh[:, -1]
+    v, zh = predictor.full(a_slots, z_slots, ta, tz, z_prev=z_prev, kernel="explicit", only=only)
+    return _last(v), _last(zh)
+
+
+def _last(x: torch.Tensor | None) -> torch.Tensor | None:
+    """The target block's output (R, ...) of a (R, n, ...) one, if computed."""
+    return None if x is None else x[:, -1]
 
 
 def euler_actions(
@@ -93,7 +102,7 @@ def euler_actions(
     """K Euler steps of the action flow from noise (tau_a: 0 -> 1) with the state slot fixed."""
     a = noise
     for k in range(steps):
-        v, _ = query_target(predictor, ctx, a, z_in, k / steps, tau_z)
+        v, _ = query_target(predictor, ctx, a, z_in, k / steps, tau_z, only="action")
         a = a + v / steps
     return a
 
@@ -132,7 +141,8 @@ def video_inverse_actions(
     predicts z_hat; the inverse edge (state slot = z_hat at tau_z = 1) then recovers the
     action. Returns (actions, z_hat)."""
     z_in = _source(ctx, bridge, source)
-    _, z_hat = query_target(predictor, ctx, video_noise, z_in, EDGES["video"].tau_a, SOURCE)
+    video = EDGES["video"]
+    _, z_hat = query_target(predictor, ctx, video_noise, z_in, video.tau_a, SOURCE, "state")
     a = euler_actions(predictor, ctx, z_hat, EDGES["inverse"].tau_z, steps, noise)
     return a, z_hat
 
@@ -158,7 +168,7 @@ def forward_step(
     z_in = _source(ctx, bridge, source)
     tau_a = EDGES["forward"].tau_a
     for k in range(steps):
-        _, x_hat = query_target(predictor, ctx, action, z_in, tau_a, k / steps)
+        _, x_hat = query_target(predictor, ctx, action, z_in, tau_a, k / steps, only="state")
         if k < steps - 1:
             t = (k + 1) / steps
             eps = xi[k] if bridge else source

@@ -78,8 +78,18 @@ class Attention(nn.Module):
             self.qkv(x), self.q_norm.weight, self.k_norm.weight, rope, self.h, 1e-6
         )
 
-    def forward(self, x, rope, prefix: tuple | None, masks: dict, kernel: str | None = None):
+    def forward(
+        self,
+        x,
+        rope,
+        prefix: tuple | None,
+        masks: dict,
+        kernel: str | None = None,
+        query: int | None = None,
+    ):
         """x (B, N, W) whole blocks of [a, z] tokens; masks from `attention_masks`.
+        query: only token `query`'s output (B, 1, W) is computed; keys and values are
+        every token's.
 
         kernel: "explicit" (scores by hand, autograd's backward; the only one that takes a
         cached `prefix`) or "fused" (the library's kernel and its backward); None or "auto"
@@ -89,6 +99,8 @@ class Attention(nn.Module):
         B, N, _ = x.shape
         q, k, v = self.keys_values(x, rope)
         bias = masks["split"] if self.split else masks["causal"]  # (S, N, Nk): 0 or -inf
+        if query is not None:
+            q, bias = q[:, :, query : query + 1], bias[:, query : query + 1]
         if kernel in (None, "auto"):
             fused = x.is_cuda and torch.is_grad_enabled() and prefix is None
             kernel = "fused" if fused else "explicit"
@@ -104,14 +116,18 @@ class Attention(nn.Module):
             )
         S = bias.shape[0]
         if not self.split:
-            o = o.transpose(1, 2).reshape(B, N, -1).to(x.dtype)
+            o = o.transpose(1, 2).reshape(B, q.shape[2], -1).to(x.dtype)
             return self.out(o), (k, v)
+        weight, bias_out = self.fused_out()
+        if query is not None:  # one row per sample, [state-key | action-key] as below
+            m = query % 2  # the query's modality
+            o = o.view(B, self.h, S, self.dh).transpose(1, 2).reshape(B, -1).to(x.dtype)
+            return torch.addmm(bias_out[m], o, weight[m])[:, None], (k, v)
         # rows grouped by query modality, each [state-key output | action-key output]:
         # (2, B*n, S*inner), then one batched matmul with both modalities' fused projections
         n = N // 2
         o = o.view(B, self.h, S, n, 2, self.dh).permute(4, 0, 3, 2, 1, 5)
         o = o.reshape(2, B * n, -1).to(x.dtype)
-        weight, bias_out = self.fused_out()
         out = torch.baddbmm(bias_out, o, weight)  # (2, B*n, W)
         return out.view(2, B, n, -1).permute(1, 2, 0, 3).reshape(B, N, -1), (k, v)
 
@@ -124,7 +140,7 @@ class Attention(nn.Module):
     def _small_attention(self, q, k, v, prefix, bias):
         """Explicit scores, a few keys per query: they beat the fused kernel's per-row
         overhead on a CPU, and the split passes share one score matrix."""
-        N = q.shape[2]
+        N = k.shape[2]  # this call's keys (its queries may be one of them)
         s = q @ k.transpose(-1, -2)
         if prefix is not None:
             s = torch.cat([q @ prefix[0].transpose(-1, -2), s], -1)
@@ -187,10 +203,14 @@ class Block(nn.Module):
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x, mod, rope, prefix, masks, kernel: str | None = None):
-        """mod: this block's six AdaLN-zero tensors from `Predictor.modulations`."""
+    def forward(self, x, mod, rope, prefix, masks, kernel: str | None = None, query=None):
+        """mod: this block's six AdaLN-zero tensors from `Predictor.modulations`; query:
+        only that token's output (B, 1, W) is computed (`Attention.forward`)."""
         sh1, sc1, g1, sh2, sc2, g2 = mod
-        a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks, kernel)
+        a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks, kernel, query)
+        if query is not None:
+            one = slice(query, query + 1)
+            x, g1, sh2, sc2, g2 = (t[:, one] for t in (x, g1, sh2, sc2, g2))
         x = torch.addcmul(x, g1, a)
         x = torch.addcmul(x, g2, self.mlp(torch.addcmul(sh2, rms_norm(x), sc2)))
         return x, kv
@@ -235,6 +255,7 @@ class Predictor(nn.Module):
         return_cache: bool = False,
         heads: bool = True,
         kernel: str | None = None,
+        only: str | None = None,
     ):
         """Run blocks first_block .. first_block+n-1 (earlier ones may come from `cache`).
 
@@ -247,7 +268,14 @@ class Predictor(nn.Module):
         z_prev (B, n, D): the clean previous latent z_t anchoring each block's residual.
         Returns v_a (B, n, A), z_hat (B, n, D) and, if asked, the cache including these tokens.
         With heads=False (building a cache of clean context) v_a and z_hat are None.
+        only="action" or "state": just the last block's v_a (B, 1, A) or z_hat (B, 1, D),
+        the other None; the last layer then runs that one query (exact: no other output
+        reads it), what every inference query needs.
         """
+        if only not in (None, "action", "state"):
+            raise ValueError(f"only must be None, 'action' or 'state', got {only!r}")
+        if only is not None and (return_cache or not heads):
+            raise ValueError("only= returns one head's output: no cache, heads on")
         B, n, _ = z_slots.shape
         dev, dt = z_slots.device, self.z_in.weight.dtype
         # inputs follow the weights' precision (a bf16 copy for fast inference)
@@ -267,16 +295,22 @@ class Predictor(nn.Module):
             k_blocks, k_mods = q_blocks, q_mods
         masks = attention_masks(q_blocks, k_blocks, k_mods)  # shared by every layer
         rope = self.rope(q_blocks)
+        last = len(self.blocks) - 1
+        query = None if only is None else 2 * n - (2 if only == "action" else 1)
         new = []
         for i, blk in enumerate(self.blocks):
-            if not heads and i == len(self.blocks) - 1:
+            if not heads and i == last:
                 new.append(blk.keys_values(x, mods[i], rope))  # its outputs would go unused
                 break
             prefix = cache.kv[i] if cache is not None else None
-            x, kv = blk(x, mods[i], rope, prefix, masks, kernel)
+            x, kv = blk(x, mods[i], rope, prefix, masks, kernel, query if i == last else None)
             new.append(kv)
         if not heads:
             v_a = z_hat = None
+        elif only == "action":
+            v_a, z_hat = self.action_head(rms_norm(x)), None
+        elif only == "state":
+            v_a, z_hat = None, self._state(rms_norm(x), None if z_prev is None else z_prev[:, -1:])
         else:
             v_a, z_hat = self._heads(x, z_prev)
         if not return_cache:
@@ -323,13 +357,14 @@ class Predictor(nn.Module):
         tau_z: torch.Tensor,
         z_prev: torch.Tensor | None = None,
         kernel: str = "auto",
+        only: str | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Every block from the start token, no cache -> (v_a, z_hat).
 
         Training passes `train.attention_kernel`; the reference inference path (no cache)
         uses "explicit", which is faster on a CPU for short rows.
         """
-        return self(a_slots, z_slots, tau_a, tau_z, z_prev, kernel=kernel)
+        return self(a_slots, z_slots, tau_a, tau_z, z_prev, kernel=kernel, only=only)
 
     def extend(
         self,
@@ -342,6 +377,7 @@ class Predictor(nn.Module):
         z_prev: torch.Tensor | None = None,
         return_cache: bool = False,
         heads: bool = True,
+        only: str | None = None,
     ):
         """Blocks first_block.. after a cached context (inference): the explicit kernel,
         the only one that attends to a cache. Returns (v_a, z_hat[, cache])."""
@@ -356,6 +392,7 @@ class Predictor(nn.Module):
             return_cache=return_cache,
             heads=heads,
             kernel="explicit",
+            only=only,
         )
 
     def context_cache(self, a_slots: torch.Tensor, z: torch.Tensor, taus: torch.Tensor) -> KVCache:
@@ -365,17 +402,17 @@ class Predictor(nn.Module):
         )[2]
 
     def _heads(self, x, z_prev):
-        x = rms_norm(x)
-        h_a, h_z = split(x)
-        v_a = self.action_head(h_a)
+        h_a, h_z = split(rms_norm(x))
+        return self.action_head(h_a), self._state(h_z, z_prev)
+
+    def _state(self, h_z, z_prev):
+        """The state head on normalised state-slot features: z_hat = z_prev + head(h)."""
         delta = self.state_head(h_z)
-        if self.cfg.residual_head:
-            if z_prev is None:
-                raise ValueError("residual state head needs z_prev (the clean previous latent)")
-            z_hat = z_prev + delta
-        else:
-            z_hat = delta
-        return v_a, z_hat
+        if not self.cfg.residual_head:
+            return delta
+        if z_prev is None:
+            raise ValueError("residual state head needs z_prev (the clean previous latent)")
+        return z_prev + delta
 
 
 def index_cache(cache: KVCache, rows: torch.Tensor) -> KVCache:
