@@ -147,6 +147,9 @@ $Q eval --checkpoint "$CKPT" --data "$D/tworoom-eval.h5" --paradigm all \
 # benchmarks
 $P benchmarks/planning.py --presets cpu paper --episodes 1 --repeats $REPEATS \
   --out "$R/planning.json"
+# the one-query inference path against the commit before it, rounds alternating
+$P benchmarks/versus.py --baseline 1a54351 --rounds 3 --out "$R/planning-one-query.json" \
+  -- planning.py --presets cpu paper --episodes 1 --repeats $REPEATS_SHORT
 $P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_SHORT \
   --out "$R/planning-lockstep.json"
 $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
