@@ -594,3 +594,18 @@ def test_compiled_policy_plans_as_the_eager_one_and_keeps_its_code_on_disk(monke
     assert all("forward" not in vars(b) for b in model.predictor.blocks)  # left eager
     with pytest.raises(ConfigError, match="plan.compile"):
         apply_plan(cfg, {"compile": "yes"})
+
+
+def test_a_machine_that_cannot_compile_gets_an_error_naming_plan_compile():
+    from qantara.errors import ConfigError
+    from qantara.infer.compiled import compiled
+
+    def broken_backend(graph, inputs):
+        raise RuntimeError("no C++ compiler found")
+
+    model, cfg = _random_model(7)
+    pred = compiled(model.predictor, backend=broken_backend)
+    R, D, A = 3, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    z, a = torch.randn(R, 2, D), torch.randn(R, 2, A)
+    with torch.no_grad(), pytest.raises(ConfigError, match="plan.compile.*no C\\+\\+ compiler"):
+        pred.full(a, z, torch.ones(1, 2), torch.ones(1, 2), z_prev=z)

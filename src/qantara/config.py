@@ -88,8 +88,9 @@ class PlanConfig:
     max_rows: int = 32768  # cap on predictor rows per call (memory)
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # predictor at inference (auto: bf16
     # on CUDA and on CPUs with bf16 matrix units, else fp32)
-    # the predictor's blocks through inductor (infer/compiled.py), its code cached on disk:
-    # opt-in, as it pays on some CPUs only (results/compile-cpu.json)
+    # Qantara's predictor's blocks through inductor (infer/compiled.py; the baselines run
+    # eager), its code cached on disk: opt-in, as it pays on some CPUs only
+    # (results/compile-cpu.json)
     compile: bool = False
 
     def resolved(self, env: str | None) -> PlanConfig:

@@ -12,11 +12,13 @@ calls outlast the tracing, and whether it pays at all depends on the CPU.
 from __future__ import annotations
 
 import copy
+import functools
 import os
 from pathlib import Path
 
 import torch
 
+from ..errors import ConfigError
 from ..model.predictor import Predictor
 
 CACHE_ENV = "TORCHINDUCTOR_CACHE_DIR"  # inductor's own variable; a user's setting wins
@@ -29,17 +31,36 @@ def cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV, DEFAULT_CACHE))
 
 
-def compiled(predictor: Predictor) -> Predictor:
+def compiled(predictor: Predictor, backend="inductor") -> Predictor:
     """A copy of `predictor` whose blocks run compiled; the original stays eager.
 
     Shapes are dynamic (rows and cached keys change from call to call), so one graph
     per block serves every call; the first call of a process traces and, on a cold
-    cache, compiles."""
+    cache, compiles. A machine where the backend cannot compile (inductor on a CPU needs
+    a C++ compiler) gets a ConfigError naming `plan.compile`, not the compiler's log."""
     os.environ.setdefault(CACHE_ENV, str(DEFAULT_CACHE))
     import torch._inductor.config as inductor
 
     inductor.fx_graph_cache = True
     out = copy.deepcopy(predictor)
     for blk in out.blocks:
-        blk.forward = torch.compile(blk.forward, dynamic=True)
+        blk.forward = _named_failure(torch.compile(blk.forward, dynamic=True, backend=backend))
     return out
+
+
+def _named_failure(fn):
+    from torch._dynamo.exc import BackendCompilerFailed
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except BackendCompilerFailed as e:
+            cause = e.inner_exception if hasattr(e, "inner_exception") else e.__cause__
+            raise ConfigError(
+                f"plan.compile: the predictor could not be compiled on this machine "
+                f"({type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}); "
+                "set plan.compile False to run it eagerly"
+            ) from e
+
+    return call
