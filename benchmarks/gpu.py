@@ -11,9 +11,16 @@ toy size (the tests do).
    time after warm-up, peak memory, first and last loss (finite).
 2. Planning: one cached CEM iteration (300 candidates, horizon 5) and one BC call, each
    at batch 1 (one episode), eager and, with `--compile`, with the predictor under
-   torch.compile(mode="reduce-overhead"), which captures CUDA graphs on a GPU.
+   torch.compile(mode="reduce-overhead"), which captures CUDA graphs on a GPU, then the
+   library's own `plan.compile` (its blocks under inductor, `infer/compiled.py`): what
+   decides whether that should be the default on CUDA.
 
-    python benchmarks/gpu.py [--toy] [--train-steps 200] [--compile] [--out results/gpu.json]
+The JSON is rewritten after every measurement (`complete` false until the end), so a
+run cut short by its time limit still returns what it measured; past `--budget-s`
+seconds the remaining planning variants are skipped and named.
+
+    python benchmarks/gpu.py [--toy] [--train-steps 200] [--compile] [--budget-s 400] \
+        [--out results/gpu.json]
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _timing import write_result  # noqa: E402
 
 from qantara.config import preset  # noqa: E402
+from qantara.infer.compiled import compiled as compiled_blocks  # noqa: E402
 from qantara.infer.policy import PARADIGMS, inference_dtype, predictor_in  # noqa: E402
 from qantara.model.world_model import WorldModel  # noqa: E402
 from qantara.train.objective import compute_losses, training_autocast  # noqa: E402
@@ -111,7 +119,11 @@ def training(cfg, device: str, steps: int, precision: str) -> dict:
     }
 
 
-def planning(cfg, device: str, compile_: bool, repeats: int) -> dict:
+VARIANTS = ("eager", "compiled", "plan_compile")  # the last two only with --compile
+
+
+def planning(cfg, device: str, compile_: bool, repeats: int, out: dict, save, deadline) -> dict:
+    """Fills `out` variant by variant, calling save() after each."""
     torch.manual_seed(0)
     model = WorldModel(cfg).to(device).eval()
     with torch.no_grad():  # zero-initialised layers would make the predictor trivial
@@ -124,15 +136,20 @@ def planning(cfg, device: str, compile_: bool, repeats: int) -> dict:
     z1, a1 = torch.randn(1, 1, D, device=device), torch.zeros(1, 0, A, device=device)
     z3, a3 = torch.randn(1, h, D, device=device), torch.randn(1, h - 1, A, device=device)
     goal = torch.randn(1, D, device=device)
-    out = {"candidates": plan.candidates, "horizon": plan.horizon, "state_steps": plan.state_steps}
-    for label, compiled in (("eager", False), ("compiled", True)):
-        if compiled and not compile_:
+    out.update(candidates=plan.candidates, horizon=plan.horizon, state_steps=plan.state_steps)
+    for label in VARIANTS if compile_ else VARIANTS[:1]:
+        if label != "eager" and time.perf_counter() > deadline:
+            out.setdefault("skipped_past_budget", []).append(label)
+            save()
             continue
+        compiled = label != "eager"
         # a copy of its own: compiling its forward leaves the model's predictor alone
         pred = copy.deepcopy(predictor_in(model, inference_dtype("auto", device)))
         t0 = time.perf_counter()
-        if compiled:  # instance-level forward: the paradigm's calls go through it
+        if label == "compiled":  # instance-level forward: the paradigm's calls go through it
             pred.forward = torch.compile(pred.forward, mode="reduce-overhead", dynamic=False)
+        elif label == "plan_compile":
+            pred = compiled_blocks(pred)
         for name, (z, a) in (("cem_iteration", (z1, a1)), ("bc_call", (z3, a3))):
             para = PARADIGMS["cem" if name == "cem_iteration" else "bc"](model, plan, True, pred)
 
@@ -143,8 +160,9 @@ def planning(cfg, device: str, compile_: bool, repeats: int) -> dict:
             times = timed(call, device, repeats, 3 if compiled else 1)
             out[f"{name}_{label}_ms"] = 1e3 * statistics.median(times)
         if compiled:
-            out["compile_and_warmup_s"] = time.perf_counter() - t0
+            out[f"{label}_compile_and_warmup_s"] = time.perf_counter() - t0
         out["predictor_dtype"] = str(next(pred.parameters()).dtype)
+        save()
     return out
 
 
@@ -154,6 +172,9 @@ def main() -> None:
     ap.add_argument("--train-steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
+    ap.add_argument(
+        "--budget-s", type=float, default=400, help="skip planning variants started later"
+    )
     ap.add_argument("--out", default="results/gpu.json")
     args = ap.parse_args()
     device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -169,11 +190,22 @@ def main() -> None:
         "device": torch.cuda.get_device_name(0) if device == "cuda" else "cpu",
         "torch": torch.__version__,
         "preset": name,
-        "training": [training(cfg(), device, args.train_steps, p) for p in ("bf16", "fp32")],
-        "planning_batch_1": planning(cfg(), device, args.compile, args.repeats),
+        "complete": False,
+        "training": [],
+        "planning_batch_1": {},
     }
-    doc["seconds"] = round(time.perf_counter() - t0, 1)
-    write_result(args.out, doc)
+
+    def save():
+        doc["seconds"] = round(time.perf_counter() - t0, 1)
+        write_result(args.out, doc)
+
+    for precision in ("bf16", "fp32"):
+        doc["training"].append(training(cfg(), device, args.train_steps, precision))
+        save()
+    deadline = t0 + args.budget_s
+    planning(cfg(), device, args.compile, args.repeats, doc["planning_batch_1"], save, deadline)
+    doc["complete"] = True
+    save()
 
 
 if __name__ == "__main__":

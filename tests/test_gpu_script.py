@@ -19,7 +19,8 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split(".")[0] in {BLOCKED!r}:
             raise ImportError("not on the GPU machine: " + name)
 sys.meta_path.insert(0, Block())
-sys.argv = ["gpu.py", "--toy", "--train-steps", "4", "--repeats", "1", "--out", {str(out)!r}]
+sys.argv = ["gpu.py", "--toy", "--train-steps", "4", "--repeats", "1", "--out", {str(out)!r},
+            "--compile", "--budget-s", "0"]  # past its budget: the compiled variants skipped
 runpy.run_path({str(ROOT / "benchmarks" / "gpu.py")!r}, run_name="__main__")
 """
     env = {"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "2"}
@@ -29,4 +30,5 @@ runpy.run_path({str(ROOT / "benchmarks" / "gpu.py")!r}, run_name="__main__")
     assert all(t["finite"] and t["step_ms_median"] > 0 for t in doc["training"])
     plan = doc["planning_batch_1"]
     assert plan["cem_iteration_eager_ms"] > 0 and plan["bc_call_eager_ms"] > 0
+    assert plan["skipped_past_budget"] == ["compiled", "plan_compile"] and doc["complete"]
     assert doc["provenance"]["device"] == "cpu"
