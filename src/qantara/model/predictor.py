@@ -139,19 +139,19 @@ class Attention(nn.Module):
 
     def _small_attention(self, q, k, v, prefix, bias):
         """Explicit scores, a few keys per query: they beat the fused kernel's per-row
-        overhead on a CPU, and the split passes share one score matrix."""
-        N = k.shape[2]  # this call's keys (its queries may be one of them)
-        s = q @ k.transpose(-1, -2)
+        overhead on a CPU, and the split passes share one score matrix. A cached prefix
+        is joined to this call's keys and values first: one product each way instead of
+        two, and no scores to join (`results/planning-joined-prefix.json`)."""
         if prefix is not None:
-            s = torch.cat([q @ prefix[0].transpose(-1, -2), s], -1)
-        s = torch.add(bias, s[:, :, None], alpha=self.dh**-0.5)
+            B = k.shape[0]
+            k = torch.cat([prefix[0].expand(B, -1, -1, -1), k], 2)
+            v = torch.cat([prefix[1].expand(B, -1, -1, -1), v], 2)
+        s = torch.add(bias, (q @ k.transpose(-1, -2))[:, :, None], alpha=self.dh**-0.5)
         # softmax by hand: the library kernel is several times slower on rows this short
         e = (s - s.amax(-1, keepdim=True)).exp()
         p = e / e.sum(-1, keepdim=True)
         p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
-        if prefix is None:
-            return p @ v
-        return p[..., -N:] @ v + p[..., :-N] @ prefix[1]
+        return p @ v
 
     def fused_out(self):
         """(2, S*inner, W) weights and (2, 1, W) biases, action queries first.
