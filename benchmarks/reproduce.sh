@@ -150,6 +150,8 @@ $P benchmarks/planning.py --presets cpu paper --episodes 1 --repeats $REPEATS \
 # the one-query inference path against the commit before it, rounds alternating
 $P benchmarks/versus.py --baseline 1a54351 --rounds 3 --out "$R/planning-one-query.json" \
   -- planning.py --presets cpu paper --episodes 1 --repeats $REPEATS_SHORT
+$P benchmarks/versus.py --baseline db66834 --rounds 5 --out "$R/planning-joined-prefix.json" \
+  -- planning.py --presets cpu paper --episodes 1 --repeats $REPEATS_SHORT
 $P benchmarks/planning.py --presets cpu --episodes $LOCKSTEP --repeats $REPEATS_SHORT \
   --out "$R/planning-lockstep.json"
 $P benchmarks/rows_per_call.py --rows $ROWS --episodes $ROW_EPISODES --repeats 2 \
