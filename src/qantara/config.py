@@ -126,7 +126,7 @@ class PlanConfig:
                 f"plan.precision must be 'auto', 'fp32' or 'bf16', got {self.precision!r}"
             )
         if not isinstance(self.compile, bool):
-            raise ConfigError(f"plan.compile must be true or false, got {self.compile!r}")
+            raise ConfigError(f"plan.compile must be True or False, got {self.compile!r}")
 
 
 @dataclass

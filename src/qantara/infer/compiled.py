@@ -56,10 +56,10 @@ def _named_failure(fn):
         try:
             return fn(*args, **kwargs)
         except BackendCompilerFailed as e:
-            cause = e.inner_exception if hasattr(e, "inner_exception") else e.__cause__
+            cause = e.inner_exception
+            why = f"{type(cause).__name__}: {''.join(str(cause).splitlines()[:1])}"
             raise ConfigError(
-                f"plan.compile: the predictor could not be compiled on this machine "
-                f"({type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}); "
+                f"plan.compile: the predictor could not be compiled on this machine ({why}); "
                 "set plan.compile False to run it eagerly"
             ) from e
 
