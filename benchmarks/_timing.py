@@ -83,15 +83,19 @@ def write_result(path, doc: dict) -> None:
     print(json.dumps(doc, indent=2))
 
 
+def rev_sha(rev: str) -> str:
+    """The full sha of a revision of this repository."""
+    git = ["git", "-C", str(Path(__file__).resolve().parents[1]), "rev-parse", rev]
+    return subprocess.run(git, capture_output=True, text=True, check=True).stdout.strip()
+
+
 @contextlib.contextmanager
 def worktree(rev: str):
     """Commit `rev` of this repository checked out in a temporary git worktree (removed
     afterwards): yields (full sha, the tree's path); its parent is scratch space."""
     root = Path(__file__).resolve().parents[1]
     git = ["git", "-C", str(root)]
-    sha = subprocess.run(
-        [*git, "rev-parse", rev], capture_output=True, text=True, check=True
-    ).stdout.strip()
+    sha = rev_sha(rev)
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
         subprocess.run(

@@ -67,11 +67,6 @@ def run_chunk(src: Path, run: Path, args, tmp: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def _sha(rev: str) -> str:
-    git = ["git", "-C", str(ROOT), "rev-parse", rev]
-    return subprocess.run(git, capture_output=True, text=True, check=True).stdout.strip()
-
-
 def losses(run: Path) -> dict:
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     return {k: [float(r[k]) for r in rows] for k in ("step", *TERMS)}
@@ -126,7 +121,9 @@ def main() -> None:
     if old:  # the stopped run's settings win; its chunk times so far are kept
         for key in ("baseline", "steps", "chunk", "seed", "data"):
             setattr(args, key, old[key])
-        if old.get("after") and args.after and old["after"] != _sha(args.after):
+        from _timing import rev_sha
+
+        if old.get("after") and args.after and old["after"] != rev_sha(args.after):
             ap.error(f"{args.out} ran after = {old['after'][:7]}, not {args.after}")
         args.after = args.after or old.get("after")
     if args.report_only:  # e.g. after a stop: the chunk times so far, both runs' curves
