@@ -31,33 +31,19 @@ from _timing import interleaved, write_result  # noqa: E402
 
 def worker(preset: str, repeats: int) -> dict:
     """One process: first compiled call, then eager and compiled interleaved."""
-    from planning import random_model
+    from planning import cem_iteration
 
     from qantara.infer.compiled import cache_dir, compiled
-    from qantara.infer.policy import PARADIGMS
 
-    model = random_model(preset)
-    plan = model.cfg.plan
-    plan.iterations = 1
-    D, A = model.cfg.predictor.latent_dim, model.cfg.predictor.action_dim
-    z, a, goal = torch.randn(1, 1, D), torch.zeros(1, 0, A), torch.randn(1, D)
-    paths = {
-        "eager": PARADIGMS["cem"](model, plan, True, model.predictor),
-        "compiled": PARADIGMS["cem"](model, plan, True, compiled(model.predictor)),
+    calls = {
+        "eager": cem_iteration(preset, 1, "fp32")[0],
+        "compiled": cem_iteration(preset, 1, "fp32", wrap=compiled)[0],
     }
-
-    def call(name):
-        def run():
-            with torch.inference_mode():
-                return paths[name].tokens(z, a, goal, torch.Generator().manual_seed(0))
-
-        return run
-
     t0 = time.perf_counter()
-    tokens_compiled = call("compiled")()
+    tokens_compiled = calls["compiled"]()
     first = time.perf_counter() - t0
-    tokens_eager = call("eager")()
-    times = interleaved({k: call(k) for k in paths}, repeats)
+    tokens_eager = calls["eager"]()
+    times = interleaved(calls, repeats)
     return {
         "first_compiled_call_s": first,
         "eager_ms": 1000 * times["eager"]["median_s"],

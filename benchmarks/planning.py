@@ -49,20 +49,23 @@ def random_model(name: str, model: str = "qantara") -> WorldModel:
     return model
 
 
-def cem_iteration(name: str, episodes: int, precision: str):
-    """One cached CEM iteration on random weights, from one frame per episode:
-    returns (call, the predictor it runs, the plan config)."""
+def cem_iteration(name: str, episodes: int, precision: str, wrap=None):
+    """One cached CEM iteration on random weights (the same for every call of `name`),
+    from one frame per episode: returns (call -> the plan's tokens, the predictor it
+    runs, the plan config). `wrap` (e.g. `infer.compiled.compiled`) turns the predictor
+    into the one that runs."""
     model = random_model(name)
     plan = model.cfg.plan
     plan.iterations = 1
     D, A = model.cfg.predictor.latent_dim, model.cfg.predictor.action_dim
     z, a, goal = torch.randn(episodes, 1, D), torch.zeros(episodes, 0, A), torch.randn(episodes, D)
     pred = predictor_in(model, inference_dtype(precision))
+    pred = wrap(pred) if wrap else pred
     p = PARADIGMS["cem"](model, plan, True, pred)
 
     def call():
         with torch.inference_mode():
-            p.tokens(z, a, goal, torch.Generator().manual_seed(0))
+            return p.tokens(z, a, goal, torch.Generator().manual_seed(0))
 
     return call, pred, plan
 
