@@ -11,6 +11,8 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -c constraints.txt -e '.[all,dev]'
+	# the conformance oracle: stable-worldmodel's env code, without its heavy requirements
+	$(BIN)/pip install -q --no-deps stable-worldmodel==0.1.1
 	touch $(STAMP)
 
 demo: $(STAMP)

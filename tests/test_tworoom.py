@@ -4,7 +4,7 @@ import pytest
 
 from qantara import envs
 from qantara.data.collect import collect
-from qantara.envs.tworoom import WORLD, TwoRoomEnv, is_free, move
+from qantara.envs.tworoom import WORLD, TwoRoomEnv, in_wall_band, move
 from qantara.errors import ConfigError
 
 from .conftest import replay_hit_rate, same_bytes
@@ -49,26 +49,31 @@ def test_success_on_hand_placed_states():
     assert env.is_success()
 
 
-def test_the_disc_collides_with_walls_and_fits_the_door_only_centred():
+def test_walls_stop_the_centre_at_the_benchmarks_offsets_and_the_door_is_widened():
     L = TwoRoomEnv().layout
     pos = np.array([95.0, 150.0])  # left of the wall, far from the door
     for _ in range(5):
         pos = move(L, pos, np.array([1.0, 0.0]))
-    assert pos[0] <= L.wall_lo - L.agent_radius + 1e-9  # the disc's edge stops at the face
-    assert pos[0] > L.wall_lo - L.agent_radius - 1.0
-    pos = np.array([95.0, L.door_y])  # lined up with the door: through
+    assert pos[0] == 99.5  # put back at x = 112 - 5 - 7 - 0.5
+    pos = np.array([130.0, 150.0])  # from the right
+    for _ in range(5):
+        pos = move(L, pos, np.array([-1.0, 0.0]))
+    assert pos[0] == 124.5
+    # the door tests the centre's y only, widened by 1.75: y = 64 passes (the disc overlaps)
+    pos = np.array([95.0, 64.0])
     for _ in range(8):
         pos = move(L, pos, np.array([1.0, 0.0]))
     assert pos[0] > L.wall_hi + L.agent_radius
-    # inside the opening by its centre but not by its radius: a door post stops it
-    pos = np.array([95.0, L.door_y + L.door_half - 3.0])
+    pos = np.array([95.0, 65.0])  # just outside [33.25, 64.75]: stopped
     for _ in range(8):
         pos = move(L, pos, np.array([1.0, 0.0]))
-    assert pos[0] < L.wall_x
-    assert not is_free(L, np.array([L.wall_x, L.door_y + L.door_half - 3.0]))
+    assert pos[0] == 99.5
+    # inside the wall's band, a step that leaves the door's y-range is put back by its side
+    np.testing.assert_allclose(move(L, np.array([110.0, 60.0]), [0.0, 1.0]), [99.5, 65.0])
+    np.testing.assert_allclose(move(L, np.array([113.0, 60.0]), [0.0, 1.0]), [124.5, 65.0])
 
 
-def test_agent_stays_on_the_board():
+def test_agent_centre_stays_on_the_board():
     env = TwoRoomEnv()
     env.reset(seed=1)
     L = env.layout
@@ -76,7 +81,7 @@ def test_agent_stays_on_the_board():
     for _ in range(500):
         env.step(rng.uniform(-1, 1, 2))
         assert L.lo <= env.pos[0] <= L.hi and L.lo <= env.pos[1] <= L.hi
-        assert is_free(L, env.pos)
+        assert not in_wall_band(L, env.pos[0]) or L.in_door(env.pos[1])
 
 
 def test_look_is_tworoom_v1s_and_the_target_is_not_drawn():
@@ -85,7 +90,8 @@ def test_look_is_tworoom_v1s_and_the_target_is_not_drawn():
     env.set_state([60.0, 150.0])
     env.set_goal_state([170.0, 40.0])
     img = env.render()
-    assert img[5, 5].tolist() == [0, 0, 0]  # border
+    assert img[5, 5].tolist() == [255, 255, 255]  # outside the border lines
+    assert img[12, 100].tolist() == [0, 0, 0]  # a border line (rows 10-13)
     assert img[150, 112].tolist() == [0, 0, 0]  # the wall
     assert img[49, 112].tolist() == [255, 255, 255]  # the door
     assert img[100, 180].tolist() == [255, 255, 255]  # empty floor

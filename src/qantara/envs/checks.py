@@ -33,11 +33,6 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def step_result(obs: dict, success: bool, state: np.ndarray) -> tuple:
-    """gymnasium's (obs, reward, terminated, truncated, info): reward 1 on success, no end."""
-    return obs, float(success), False, False, step_info(success, state)
-
-
 def step_info(success: bool, state: np.ndarray) -> dict:
     """`is_success` is gymnasium's (and LeRobot's) key; `success` is kept for our callers."""
     return {"success": bool(success), "is_success": bool(success), "state": state}
@@ -48,3 +43,13 @@ def checked_render_mode(render_mode: str | None) -> str | None:
     if render_mode not in (None, "rgb_array"):
         raise ConfigError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
     return render_mode
+
+
+def pipeline_resize(img: np.ndarray, size: int) -> np.ndarray:
+    """A rendered frame at the model's size as the benchmark's data pipeline makes it
+    (stable-worldmodel's pixel wrapper: PIL's bilinear filter); unchanged at its own size."""
+    if img.shape[0] == size and img.shape[1] == size:
+        return img
+    from PIL import Image
+
+    return np.asarray(Image.fromarray(img).resize((size, size), Image.BILINEAR))

@@ -1,12 +1,15 @@
-"""OGBench Cube (visual-cube-single) with fast CPU rendering and position-only success.
+"""OGBench Cube (visual-cube-single), position-only success, the benchmark's look by default.
 
-Rendering is the cost of this environment on a CPU (441 ms a frame at 64 px as
-shipped: a 4096 shadow map, 4x multisampling, 185k-triangle arm meshes). The
-`fast` look (default) lowers the shadow map to 1024, turns multisampling off and
-loads arm meshes simplified once from the ones the installed ogbench ships
-(duplicate vertices merged first, then quadric decimation to about a quarter of
-the faces), cached under $QANTARA_CACHE (default ~/.cache/qantara). `look="original"`
-is the shipped picture.
+The `original` look (default) is the benchmark's picture: ogbench's shipped
+scene (4096 shadow map, 4x multisampling, 185k-triangle arm meshes, the arm
+translucent as in its visual envs) rendered at 224 px, then resized to the
+model's size with PIL's bilinear filter as stable-worldmodel's pipeline does.
+Rendering is this environment's cost on a CPU, so a `fast` look stays as an
+option for collection speed (results/collect-looks.json): shadow map 1024, no
+multisampling, arm meshes simplified once from the ones the installed ogbench
+ships (duplicate vertices merged first, then quadric decimation to about a
+quarter of the faces, cached under $QANTARA_CACHE, default ~/.cache/qantara),
+drawn straight at the model's size.
 
 Frames come from the `front_pixels` camera, the visual env's observation (the
 env is switched to state observations so that ogbench does not render every
@@ -17,7 +20,8 @@ state after forward kinematics, and the simulation data are restored afterwards
 them only on rendered steps would make rendered and unrendered runs diverge).
 
 State (what `set_state` takes and datasets record): qpos (21), qvel, then the
-target cube position (3). Success: the cube within 0.04 m of the target.
+target cube position (3). Success: the cube within 0.04 m of the target; a
+successful step ends the episode (terminated).
 """
 
 from __future__ import annotations
@@ -35,11 +39,18 @@ os.environ.setdefault("MUJOCO_GL", "egl" if sys.platform.startswith("linux") els
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checks import checked_action, checked_render_mode, checked_state, step_info, step_result  # noqa: E402
+from .checks import (  # noqa: E402
+    checked_action,
+    checked_render_mode,
+    checked_state,
+    pipeline_resize,
+    step_info,
+)
 
 SUCCESS_RADIUS = 0.04
 CUBE_QPOS = slice(14, 17)
 CAMERA = "front_pixels"  # the camera of ogbench's visual-cube-single observations
+CANVAS = 224  # the benchmark renders at this size, then resizes
 KEEP_FACES = 0.23  # 185k -> ~42k triangles over the arm
 
 
@@ -111,7 +122,7 @@ class CubeEnv(gym.Env):
     def __init__(
         self,
         image_size: int = 64,
-        look: str = "fast",
+        look: str = "original",
         render_pixels: bool = True,
         render_mode: str | None = None,
     ):
@@ -127,8 +138,8 @@ class CubeEnv(gym.Env):
             self._og = OGCube(
                 env_type="single",
                 ob_type="pixels",
-                width=self.image_size,
-                height=self.image_size,
+                width=self.image_size if look == "fast" else CANVAS,
+                height=self.image_size if look == "fast" else CANVAS,
                 visualize_info=False,
                 mode="data_collection",
                 terminate_at_goal=False,
@@ -192,6 +203,10 @@ class CubeEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         _, info = self._og.reset(seed=int(self.np_random.integers(2**31)))
+        for _ in range(100):  # a target the cube already sits on is sampled again
+            if not self.is_success():
+                break
+            self._og.set_new_target(return_info=False)
         self._info = info
         if options and "state" in options:
             self.set_state(options["state"])
@@ -203,7 +218,8 @@ class CubeEnv(gym.Env):
         a = checked_action(action, self.action_space.shape[0], "Cube")
         _, _, _, _, info = self._og.step(a)
         self._info = info
-        return step_result(self._obs(), self.is_success(), self.get_state())
+        success = self.is_success()
+        return self._obs(), float(success), success, False, step_info(success, self.get_state())
 
     def render(self) -> np.ndarray:
         """The `front_pixels` frame of the current state. After mj_step MuJoCo's positions
@@ -217,9 +233,10 @@ class CubeEnv(gym.Env):
         mujoco.mj_copyData(self._scratch, model, d)
         mujoco.mj_forward(model, d)
         try:
-            return self._og.render(camera=CAMERA)
+            img = self._og.render(camera=CAMERA)
         finally:
             mujoco.mj_copyData(d, model, self._scratch)
+        return img if self.look == "fast" else pipeline_resize(img, self.image_size)
 
     def _obs(self, render: bool | None = None) -> dict:
         info = self._info

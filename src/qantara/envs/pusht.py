@@ -1,16 +1,23 @@
-"""Push-T with DINO-WM semantics, written directly on pymunk.
+"""Push-T with DINO-WM semantics, written directly on pymunk 7.
 
-Why not wrap gym-pusht: it takes absolute actions, renders at 512 px and
-resizes (3.7 ms a frame at any size), fixes the goal, and breaks on pymunk 7.
-Here the same physics (kinematic-velocity agent disc under a PD controller at
-10 Hz with 10 substeps, a T of two boxes, damping 0 so the block stops when not
-pushed) takes relative actions in [-1, 1] x 100 px, keeps the agent on the
-board, and draws straight at the requested size.
+Why not wrap gym-pusht: it takes absolute actions, fixes the goal and breaks on
+pymunk 7. The physics here is the benchmark's (stable-worldmodel's PushT), rule
+for rule, odd rules included (docs/deviations.md):
+- a kinematic agent disc (radius 15) under a PD controller toward
+  position + 100 x action, at 10 Hz with 10 substeps; the PD arithmetic runs in
+  float32 when the action is float32 (NumPy 2 keeps float32 beside Python floats);
+- one physics space per episode: velocities and contact caches carry across steps;
+- the target is not clipped, the agent not kept on the board, the block not
+  pushed back inside the walls (an agent can leave the board);
+- setting a state runs one physics step (so an agent velocity in it moves the agent);
+- frictionless contacts (the references write `friction` on Bodies, which have
+  no such property) and a T inertia that counts the bar twice (3000 for mass 1).
 
-State (7-D): agent x, y, block x, y, block angle, agent vx, vy.
-Tasks: `pusht` (goal = a later dataset state; success = agent and block xy
-within 20 of the goal and block angle within pi/9) and `pusht-fixed` (the
-classic fixed pose (256, 256, pi/4), success = coverage > 0.95).
+State (7-D): agent x, y, block x, y, block angle mod 2 pi, agent vx, vy.
+Tasks: `pusht` (goal = a later state; success = agent and block xy within 20
+of the goal and block angle within pi/9) and `pusht-fixed` (the classic fixed
+pose (256, 256, pi/4), success = coverage > 0.95). The look is the benchmark's
+(pusht_draw.py): the fixed goal pose drawn in green under the block.
 """
 
 from __future__ import annotations
@@ -20,19 +27,27 @@ import functools
 import gymnasium as gym
 import numpy as np
 import pymunk
-from PIL import Image, ImageDraw
+from pymunk.vec2d import Vec2d
 
 from ..errors import ConfigError
-from .checks import checked_action, checked_render_mode, checked_state, step_info, wrap_angle
+from .checks import (
+    checked_action,
+    checked_render_mode,
+    checked_state,
+    pipeline_resize,
+    step_info,
+    wrap_angle,
+)
 
 BOARD = 512.0
-AGENT_RADIUS = 15.0
+AGENT_RADIUS = 15.0  # 0.375 x the agent's scale 40
 SCALE, LENGTH = 30.0, 4.0  # T: a 120 x 30 bar over a 30 x 90 stem
 FIXED_GOAL = np.array([256.0, 256.0, np.pi / 4])
-K_P, K_V = 100.0, 20.0
+K_P, K_V = 100, 20
+DT = 0.01
+SUBSTEPS = 10  # 10 Hz control
 WALL_RADIUS = 2.0
-INNER = (5.0 + WALL_RADIUS, 506.0 - WALL_RADIUS)  # the walls' inner faces
-ACTION_SCALE = 100.0
+ACTION_SCALE = 100
 POS_TOL, ANGLE_TOL, COVERAGE_TOL = 20.0, np.pi / 9, 0.95
 
 
@@ -101,59 +116,56 @@ class PushTEnv(gym.Env):
             pixels=gym.spaces.Box(0, 255, (s, s, 3), np.uint8),
             proprio=gym.spaces.Box(-np.inf, np.inf, (4,), np.float32),
         )
-        self._build()
+        self._build(np.array([256.0, 400.0, 400.0, 100.0, 0.0]))  # the benchmark's defaults
         self.goal = np.concatenate([FIXED_GOAL[:2], FIXED_GOAL[:2], FIXED_GOAL[2:]])
 
-    def _build(self) -> None:
-        """The benchmark's physics (gym-pusht / DINO-WM / stable-worldmodel), bug for bug:
-        every shape keeps pymunk's default friction 0 (the references set `friction` on
-        the Body, which has no such property), the T's moment of inertia counts the bar
-        twice (3000 for mass 1), and the walls are radius-2 segments."""
+    def _build(self, pose) -> None:
+        """A new space as the benchmark builds it, in its order (walls, agent, block: the
+        order pymunk draws them in), bodies placed at `pose` (agent xy, block xy, angle)."""
+        from .pusht_draw import AGENT_COLOR, BLOCK_COLOR, WALL_COLOR
+
         self.space = pymunk.Space()
         self.space.gravity = (0, 0)
-        self.space.damping = 0.0  # all velocity lost each second: the block stops unpushed
-        corners = [(5, 506), (5, 5), (506, 5), (506, 506)]
-        for a, b in zip(corners, corners[1:] + corners[:1]):
-            self.space.add(pymunk.Segment(self.space.static_body, a, b, WALL_RADIUS))
+        self.space.damping = 0  # all velocity lost each second: the block stops unpushed
+        corners = [((5, 506), (5, 5)), ((5, 5), (506, 5)), ((506, 5), (506, 506))]
+        corners.append(((5, 506), (506, 506)))
+        walls = [pymunk.Segment(self.space.static_body, a, b, WALL_RADIUS) for a, b in corners]
+        for w in walls:
+            w.color = WALL_COLOR
+        self.space.add(*walls)
         self.agent = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.space.add(self.agent, pymunk.Circle(self.agent, AGENT_RADIUS))
+        self.agent.position = (float(pose[0]), float(pose[1]))
+        disc = pymunk.Circle(self.agent, AGENT_RADIUS)
+        disc.color = AGENT_COLOR
+        self.space.add(self.agent, disc)
         bar, stem = tee_polygons()
-        mass = 1.0
-        inertia = 2 * pymunk.moment_for_poly(mass, bar)  # the reference's bar, twice
-        self.block = pymunk.Body(mass, inertia)
+        inertia = 2 * pymunk.moment_for_poly(1, vertices=bar)  # the reference's bar, twice
+        self.block = pymunk.Body(1, inertia)
         shapes = [pymunk.Poly(self.block, p) for p in (bar, stem)]
-        self.block.center_of_gravity = tuple(
-            (np.asarray(shapes[0].center_of_gravity) + shapes[1].center_of_gravity) / 2
-        )
+        for shape in shapes:
+            shape.color = BLOCK_COLOR
+        self.block.center_of_gravity = (shapes[0].center_of_gravity + shapes[1].center_of_gravity) / 2
+        self.block.position = (float(pose[2]), float(pose[3]))
+        self.block.angle = float(pose[4])
         self.space.add(self.block, *shapes)
 
     # -- state ------------------------------------------------------------
     def get_state(self) -> np.ndarray:
         a, b = self.agent, self.block
-        return np.array(
-            [
-                a.position.x,
-                a.position.y,
-                b.position.x,
-                b.position.y,
-                b.angle % (2 * np.pi),
-                a.velocity.x,
-                a.velocity.y,
-            ],
-            np.float64,
-        )
+        obs = tuple(a.position) + tuple(b.position) + (b.angle % (2 * np.pi),)
+        return np.array(obs + tuple(a.velocity), np.float64)
 
     def set_state(self, state) -> None:
+        """The benchmark's state setting: agent velocity (zero for a 5-D state), agent
+        position, block angle and position, then one physics step in the current space."""
         state = checked_state(
             state, (5, 7), "Push-T", "state (agent xy, block xy, angle, agent velocity)"
-        )
-        self._build()  # a fresh space: no contact memory from before
+        ).tolist()
+        self.agent.velocity = tuple(state[5:7]) if len(state) == 7 else (0.0, 0.0)
         self.agent.position = tuple(state[:2])
-        self.agent.velocity = tuple(state[5:7]) if len(state) == 7 else (0, 0)
-        self.block.angle = float(state[4])
+        self.block.angle = state[4]
         self.block.position = tuple(state[2:4])
-        self.space.reindex_shapes_for_body(self.agent)
-        self.space.reindex_shapes_for_body(self.block)
+        self.space.step(DT)
 
     def set_goal_state(self, state) -> None:
         """Goal = agent xy, block xy, block angle of a (later) state."""
@@ -168,10 +180,10 @@ class PushTEnv(gym.Env):
         return bool(pos_err < POS_TOL and abs(wrap_angle(s[4] - self.goal[4])) < ANGLE_TOL)
 
     # -- gymnasium API ----------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        rng = self.np_random
-        while True:  # a start with the whole T on the board and the agent off it
+    def sample_state(self, rng: np.random.Generator) -> np.ndarray:
+        """A start: the whole T on the board away from its edges, the agent off the T,
+        coverage of the fixed goal below the success level, at rest."""
+        while True:
             state = np.array(
                 [
                     rng.uniform(50, 450),
@@ -190,41 +202,46 @@ class PushTEnv(gym.Env):
                 and coverage(state[2:5]) < COVERAGE_TOL
                 and not self._touches(state)
             ):
-                break
-        self.set_state(state)
+                return state
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """As the benchmark resets: a new space, the goal state set (one physics step),
+        then the start state set (another). Without options both are sampled, the goal
+        resampled until the start does not already satisfy it."""
+        super().reset(seed=seed)
+        options = options or {}
+        start = options.get("state")
+        if start is None:
+            start = self.sample_state(self.np_random)
+        start = checked_state(start, (5, 7), "Push-T", "state")
+        goal = options.get("goal_state")
+        while goal is None:
+            goal = self.sample_state(self.np_random)
+            self.goal = goal[:5]
+            if self.task == "pusht" and self._solved(start):
+                goal = None
+        self._build(start)
+        self.set_state(goal)
+        self.set_goal_state(goal)
         if self.task == "pusht-fixed":
             self.goal = np.concatenate([FIXED_GOAL[:2], FIXED_GOAL])
-        else:
-            self.goal = state[:5].copy()
-        if options and "state" in options:
-            self.set_state(options["state"])
-        if options and "goal_state" in options:
-            self.set_goal_state(options["goal_state"])
+        self.set_state(start)
         return self._obs(), self._info()
 
+    def _solved(self, state) -> bool:
+        pos_err = np.linalg.norm(np.asarray(state[:4]) - self.goal[:4])
+        return bool(pos_err < POS_TOL and abs(wrap_angle(state[4] - self.goal[4])) < ANGLE_TOL)
+
     def step(self, action):
-        a = checked_action(action, 2, "Push-T")
-        # start from a fresh space holding exactly get_state(): a step is then a pure
-        # function of (state, action), so recorded actions replay exactly from a
-        # recorded state (pymunk's contact cache would otherwise be hidden state)
-        self.set_state(self.get_state())
-        target = np.asarray(self.agent.position) + np.clip(a, -1, 1) * ACTION_SCALE
-        target = np.clip(target, AGENT_RADIUS, BOARD - AGENT_RADIUS)
-        dt = 0.01
-        for _ in range(10):  # 10 Hz control, 10 physics substeps
-            acc = K_P * (target - np.asarray(self.agent.position)) - K_V * np.asarray(
-                self.agent.velocity
-            )
-            self.agent.velocity = tuple(np.asarray(self.agent.velocity) + acc * dt)
-            self.space.step(dt)
-            p = np.asarray(self.agent.position)
-            q = np.clip(p, AGENT_RADIUS, BOARD - AGENT_RADIUS)  # keep the agent on the board
-            if not np.array_equal(p, q):
-                self.agent.position = tuple(q)
-                self.agent.velocity = (0.0, 0.0)
-            self._keep_block_on_board()
+        a = checked_action(action, 2, "Push-T").astype(np.float32)
+        target = self.agent.position + a * ACTION_SCALE
+        for _ in range(SUBSTEPS):  # PD control, then physics, as the benchmark orders them
+            acc = K_P * (target - self.agent.position) + K_V * (Vec2d(0, 0) - self.agent.velocity)
+            self.agent.velocity += acc * DT
+            self.space.step(DT)
         info = self._info()
-        return self._obs(), float(info["success"]), False, False, info
+        success = info["success"]
+        return self._obs(), float(success), success, False, info
 
     @staticmethod
     def _touches(state) -> bool:
@@ -233,34 +250,14 @@ class PushTEnv(gym.Env):
         agent = Point(state[0], state[1]).buffer(AGENT_RADIUS)
         return any(agent.intersects(Polygon(p)) for p in tee_world(*state[2:5]))
 
-    def _keep_block_on_board(self) -> None:
-        """A block squeezed between the (kinematic) agent and a wall can be forced through
-        it; push it back so every vertex stays inside the walls."""
-        b = self.block
-        pts = np.concatenate(tee_world(b.position.x, b.position.y, b.angle))
-        lo, hi = pts.min(0), pts.max(0)
-        shift = np.maximum(INNER[0] - lo, 0) - np.maximum(hi - INNER[1], 0)
-        if shift.any():
-            b.position = tuple(np.asarray(b.position) + shift)
-            b.velocity = (0.0, 0.0)
-            self.space.reindex_shapes_for_body(b)
+    def render_canvas(self) -> np.ndarray:
+        """The benchmark's 224 px frame."""
+        from .pusht_draw import draw_canvas
+
+        return draw_canvas(self.space, self.block, FIXED_GOAL if self.draw_goal else None)
 
     def render(self) -> np.ndarray:
-        S = self.image_size
-        ss = 4 if S <= 128 else 2  # draw supersampled, then box-filter down
-        W = S * ss
-        k = W / BOARD
-        img = Image.new("RGB", (W, W), (255, 255, 255))
-        d = ImageDraw.Draw(img)
-        if self.draw_goal:
-            for poly in tee_world(*FIXED_GOAL):
-                d.polygon([tuple(p * k) for p in poly], fill=(144, 238, 144))
-        s = self.get_state()
-        for poly in tee_world(s[2], s[3], s[4]):
-            d.polygon([tuple(p * k) for p in poly], fill=(119, 136, 153))
-        r = AGENT_RADIUS * k
-        d.ellipse([s[0] * k - r, s[1] * k - r, s[0] * k + r, s[1] * k + r], fill=(65, 105, 225))
-        return np.asarray(img.reduce(ss))
+        return pipeline_resize(self.render_canvas(), self.image_size)
 
     def _obs(self) -> dict:
         s = self.get_state()

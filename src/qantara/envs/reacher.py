@@ -7,12 +7,15 @@ unbounded (q and q + 2 pi are the same pose and the same picture).
 
 The target is invisible by default, as stable-worldmodel renders Reacher (drawn,
 it would be a per-episode distractor the goal frame does not need);
-`draw_target=True` shows it. Success is checked after every physics substep of
-the action repeat, so an arm that passes through the goal pose counts.
+`draw_target=True` shows it. Success is checked after every control step of
+the action repeat.
 
-Rendering for speed on a CPU (`fast_render=True`, the default): no shadows, no
-multisampling and no floor reflection. Edges are aliased and the arm casts no
-shadow on the floor.
+Looks: `original` (default) is the benchmark's picture: dm_control's own visual
+settings rendered at 224 px, then resized to the model's size with PIL's
+bilinear filter as its data pipeline does. `fast` renders straight at the
+model's size with no shadows, no multisampling and no floor reflection (edges
+aliased, no shadow on the floor): a collection-speed option, measured in
+results/collect-looks.json.
 """
 
 from __future__ import annotations
@@ -32,13 +35,15 @@ from .checks import (  # noqa: E402
     checked_action,
     checked_render_mode,
     checked_state,
+    pipeline_resize,
     step_info,
-    step_result,
     wrap_angle,
 )
 
 LINK = 0.12  # both links (body offsets in reacher.xml)
 TOLERANCE = 0.05  # rad, per joint
+LOOKS = ("original", "fast")
+CANVAS = 224  # the benchmark renders at this size, then resizes
 
 
 class ReacherEnv(gym.Env):
@@ -48,7 +53,7 @@ class ReacherEnv(gym.Env):
         self,
         image_size: int = 64,
         action_repeat: int = 2,
-        fast_render: bool = True,
+        look: str = "original",
         render_pixels: bool = True,
         draw_target: bool = False,
         render_mode: str | None = None,
@@ -56,13 +61,15 @@ class ReacherEnv(gym.Env):
         from dm_control import suite
 
         self.render_mode = checked_render_mode(render_mode)
-
+        if look not in LOOKS:
+            raise ConfigError(f"look must be one of {LOOKS}, got {look!r}")
+        self.look = look
         self._env = suite.load("reacher", "hard", task_kwargs={"random": 0})
         self.physics = self._env.physics
         self.image_size, self.action_repeat = int(image_size), int(action_repeat)
         self.render_pixels = render_pixels
         self._substeps = max(1, round(self._env.control_timestep() / self.physics.timestep()))
-        if fast_render:
+        if look == "fast":
             q = self.physics.model.vis.quality
             q.shadowsize, q.offsamples = 0, 0
             self.physics.model.mat_reflectance[:] = 0
@@ -97,7 +104,7 @@ class ReacherEnv(gym.Env):
         self.goal_qpos = state[:2]
 
     def is_success(self) -> bool:
-        return bool(np.all(np.abs(wrap_angle(self.physics.data.qpos - self.goal_qpos)) < TOLERANCE))
+        return bool(np.all(np.abs(self.physics.data.qpos - self.goal_qpos) < TOLERANCE))
 
     def fingertip(self) -> np.ndarray:
         return self.physics.named.data.geom_xpos["finger"][:2].copy()
@@ -110,25 +117,42 @@ class ReacherEnv(gym.Env):
         super().reset(seed=seed)
         self._env.task._random = np.random.RandomState(int(self.np_random.integers(2**31)))
         self._env.reset()
-        self.goal_qpos = self.physics.data.qpos.copy()
+        self.goal_qpos = self._sampled_goal()
         if options and "state" in options:
             self.set_state(options["state"])
         if options and "goal_state" in options:
             self.set_goal_state(options["goal_state"])
         return self._obs(), step_info(self.is_success(), self.get_state())
 
+    def _sampled_goal(self) -> np.ndarray:
+        """A goal pose for a reset without one: random joint angles (the shoulder in
+        [-pi, pi), the wrist within its limits), never the start pose."""
+        lo, hi = self.physics.named.model.jnt_range["wrist"]
+        while True:
+            goal = np.array([self.np_random.uniform(-np.pi, np.pi), self.np_random.uniform(lo, hi)])
+            if np.any(np.abs(self.physics.data.qpos - goal) >= TOLERANCE):
+                return goal
+
     def step(self, action):
+        """`action_repeat` control steps (each of the task's physics substeps), stopping
+        at the first that reaches the goal, as the benchmark's repeat loop stops."""
         a = checked_action(action, 2, "Reacher")
         p = self.physics
         success = False
-        for _ in range(self.action_repeat * self._substeps):  # the goal test on every substep
-            p.set_control(a)
-            p.step()
-            success = success or self.is_success()
-        return step_result(self._obs(), success, self.get_state())
+        for _ in range(self.action_repeat):
+            for _ in range(self._substeps):
+                p.set_control(a)
+                p.step()
+            if self.is_success():
+                success = True
+                break
+        obs = self._obs()
+        return obs, float(success), success, False, step_info(success, self.get_state())
 
     def render(self) -> np.ndarray:
-        return self.physics.render(self.image_size, self.image_size, camera_id=0)
+        if self.look == "fast":
+            return self.physics.render(self.image_size, self.image_size, camera_id=0)
+        return pipeline_resize(self.physics.render(CANVAS, CANVAS, camera_id=0), self.image_size)
 
     def _obs(self) -> dict:
         p = self.physics

@@ -2,13 +2,23 @@
 
 A 224 x 224 board framed by a border of 14 and split by a vertical wall at
 x = 112 (thickness 10) with one door centred at y = 49 (half-size 14). The
-agent is a disc of radius 7 that collides with the walls and the border; an
-action in [-1, 1]^2 moves it by 5 x action per axis. It is drawn as a red
-Gaussian dot (std 7) on white, walls black, the door white; the target is not
-drawn. Coordinates are board units (x = column, y = row), rendered at any image
-size. Dynamics are deterministic, so a recorded action replays exactly; the
-expert's noise lives in `TwoRoomExpert`. An episode ends when the agent is
-within 16 of the target.
+agent is a disc of radius 7; an action in [-1, 1]^2 moves it by 5 x action per
+axis. Coordinates are board units = pixels of the 224 px canvas (x = column,
+y = row). An episode ends when the agent is within 16 of the target.
+
+The dynamics and the look are the benchmark's, rule for rule (float32, as its
+torch code computes), including two rules that look odd but made the paper's
+data (docs/deviations.md):
+- the door is tested on the destination centre's y only, widened by 1.75, so
+  the centre passes anywhere in y in [33.25, 64.75] and the disc may overlap
+  the wall; a step that ends in the wall's x-band outside that y-range is put
+  back at x = 99.5 or 124.5, by the side the step started on (its centre's
+  side of x = 112);
+- borders clamp the centre to [21, 203] per axis.
+The picture is drawn at 224 px exactly as the benchmark draws it (walls as an
+11-px stripe, the border as 4-px lines with white outside, the agent a red
+Gaussian dot of std 7, alpha-blended and truncated to uint8), then resized to
+the requested size with PIL's bilinear filter, as its pipeline resizes.
 """
 
 from __future__ import annotations
@@ -19,32 +29,42 @@ import gymnasium as gym
 import numpy as np
 
 from ..errors import ConfigError
-from .checks import checked_action, checked_render_mode, checked_state, step_info
+from .checks import (
+    checked_action,
+    checked_render_mode,
+    checked_state,
+    pipeline_resize,
+    step_info,
+)
 
 WORLD = 224.0  # board side, in TwoRoom-v1's units (pixels of its 224 px canvas)
+CANVAS = 224  # the benchmark draws at this size, then resizes
 
 
 @dataclass(frozen=True)
 class TwoRoomLayout:
     """TwoRoom-v1's geometry, in board units."""
 
-    border: float = 14.0  # a solid frame of this width
+    border: float = 14.0
     wall_x: float = 112.0  # centre of the vertical wall
-    wall_thickness: float = 10.0
+    wall_thickness: int = 10
     door_y: float = 49.0  # centre of the one door (off-centre along the wall)
     door_half: float = 14.0
+    door_margin: float = 1.75  # the door test widens the opening by this much
     agent_radius: float = 7.0
     speed: float = 5.0  # displacement per unit action, per axis
     success_radius: float = 16.0
     dot_std: float = 7.0
+    border_line: int = 4  # the border is drawn as lines this wide
 
     @property
     def wall_lo(self) -> float:
-        return self.wall_x - self.wall_thickness / 2
+        """The wall's left face (the benchmark halves the thickness in integers)."""
+        return self.wall_x - self.wall_thickness // 2
 
     @property
     def wall_hi(self) -> float:
-        return self.wall_x + self.wall_thickness / 2
+        return self.wall_x + self.wall_thickness // 2
 
     @property
     def lo(self) -> float:
@@ -55,50 +75,56 @@ class TwoRoomLayout:
     def hi(self) -> float:
         return WORLD - self.border - self.agent_radius
 
-    def wall_boxes(self) -> tuple[tuple[float, float, float, float], ...]:
-        """The two solid parts of the wall, (x0, x1, y0, y1), the door between them."""
-        return (
-            (self.wall_lo, self.wall_hi, self.border, self.door_y - self.door_half),
-            (self.wall_lo, self.wall_hi, self.door_y + self.door_half, WORLD - self.border),
-        )
+    def in_door(self, y: float) -> bool:
+        """The benchmark's door test: the centre's y against the widened opening."""
+        lo = self.door_y - self.door_half - self.door_margin
+        return lo <= y <= self.door_y + self.door_half + self.door_margin
 
 
-def is_free(layout: TwoRoomLayout, p: np.ndarray) -> bool:
-    """Whether a disc of the agent's radius centred at p touches neither border nor wall."""
-    x, y = float(p[0]), float(p[1])
-    if not (layout.lo <= x <= layout.hi and layout.lo <= y <= layout.hi):
-        return False
-    r2 = layout.agent_radius**2
-    for x0, x1, y0, y1 in layout.wall_boxes():
-        dx = max(x0 - x, 0.0, x - x1)
-        dy = max(y0 - y, 0.0, y - y1)
-        if dx * dx + dy * dy < r2:
-            return False
-    return True
+def move(layout: TwoRoomLayout, pos: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """One deterministic step, in float32 as the benchmark: pos + speed * clip(action),
+    the centre clamped to the board, then the wall rule (module docstring)."""
+    L = layout
+    a = np.clip(np.asarray(action, np.float32), np.float32(-1), np.float32(1))
+    p1 = np.asarray(pos, np.float32)
+    p2 = p1 + a * np.float32(L.speed)
+    x = min(max(float(p2[0]), L.lo), L.hi)
+    y = min(max(float(p2[1]), L.lo), L.hi)
+    if float(p1[0]) < L.wall_x:  # started on the left of the wall's centre line
+        if x > L.wall_lo - L.agent_radius and not L.in_door(y):
+            x = L.wall_lo - L.agent_radius - 0.5
+    elif x < L.wall_hi + L.agent_radius and not L.in_door(y):
+        x = L.wall_hi + L.agent_radius + 0.5
+    return np.array([x, y], np.float32)
 
 
-def move(layout: TwoRoomLayout, pos: np.ndarray, action: np.ndarray, substeps: int = 8):
-    """One deterministic step: pos + speed * clip(action), the disc stopped by walls.
-
-    The displacement (at most 7.1, the disc's diameter is 14) is split into substeps;
-    a blocked substep keeps whichever of its axis-aligned parts is free, so the disc
-    slides along a wall instead of sticking to it.
-    """
-    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    d = layout.speed * a / substeps
-    p = np.asarray(pos, dtype=np.float64).copy()
-    for _ in range(substeps):
-        for step in (d, np.array([d[0], 0.0]), np.array([0.0, d[1]])):
-            q = p + step
-            if is_free(layout, q):
-                p = q
-                break
-    return p
+def in_wall_band(layout: TwoRoomLayout, x: float) -> bool:
+    """Whether a centre at this x overlaps the wall (where the benchmark never starts one)."""
+    return layout.wall_lo - layout.agent_radius <= x <= layout.wall_hi + layout.agent_radius
 
 
 def room_of(layout: TwoRoomLayout, x: float) -> int:
     """0 for the left room, 1 for the right one (split at the wall's centre line)."""
     return 0 if x < layout.wall_x else 1
+
+
+def draw_background(layout: TwoRoomLayout) -> np.ndarray:
+    """The 224 px board without the agent: white, the wall stripe black but for the door
+    rows, the border as black lines just inside the 14-px frame (white outside)."""
+    L, n = layout, CANVAS
+    g = np.arange(n, dtype=np.float32)
+    half = L.wall_thickness // 2
+    stripe = (g >= L.wall_x - half) & (g <= L.wall_x + half)  # columns
+    door = (g >= L.door_y - L.door_half) & (g <= L.door_y + L.door_half)  # rows
+    wall = stripe[None, :] & ~door[:, None]
+    b, t = int(L.border), L.border_line
+    wall[:, b - t : b] = True
+    wall[:, n - b : n - b + t] = True
+    wall[b - t : b, :] = True
+    wall[n - b : n - b + t, :] = True
+    img = np.full((n, n, 3), 255, np.uint8)
+    img[wall] = 0
+    return img
 
 
 class TwoRoomEnv(gym.Env):
@@ -130,36 +156,27 @@ class TwoRoomEnv(gym.Env):
             proprio=gym.spaces.Box(0.0, WORLD, (2,), np.float32),
             target=gym.spaces.Box(0.0, WORLD, (2,), np.float32),
         )
-        self._grid = (np.arange(s) + 0.5) * (WORLD / s)  # pixel centres in board units
-        self._background = self._draw_background()
-        self.pos = np.array([WORLD / 4, WORLD / 2])
-        self.target = np.array([3 * WORLD / 4, WORLD / 2])
+        self._grid = np.arange(CANVAS, dtype=np.float32)  # pixel coordinates, as the benchmark
+        self._background = draw_background(self.layout)
+        self.pos = np.array([60.0, 112.0], np.float32)  # the benchmark's initial values
+        self.target = np.array([164.0, 112.0], np.float32)
         self.steps = 0
 
-    def sample_free_point(self, rng: np.random.Generator) -> np.ndarray:
-        """A point uniform over the free board (either room) where the disc fits."""
+    def sample_start(self, rng: np.random.Generator) -> np.ndarray:
+        """The benchmark's start rule: uniform over [14, 209]^2, never in the wall's band."""
         L = self.layout
         while True:
-            p = rng.uniform(L.lo, L.hi, 2)
-            if is_free(L, p):
+            p = rng.uniform(L.border, WORLD - L.border - 1, 2).astype(np.float32)
+            if not in_wall_band(L, float(p[0])):
                 return p
-
-    def _draw_background(self) -> np.ndarray:
-        L, c = self.layout, self._grid
-        X, Y = np.meshgrid(c, c)  # X: column (x), Y: row (y)
-        solid = (X < L.border) | (X > WORLD - L.border) | (Y < L.border) | (Y > WORLD - L.border)
-        for x0, x1, y0, y1 in L.wall_boxes():
-            solid |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
-        img = np.full((self.image_size, self.image_size, 3), 255, np.uint8)
-        img[solid] = 0
-        return img
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.pos = self.sample_free_point(self.np_random)
-        self.target = self.sample_free_point(self.np_random)
+        L = self.layout
+        self.pos = self.sample_start(self.np_random)
+        self.target = self.np_random.uniform(L.border, WORLD - L.border - 1, 2).astype(np.float32)
         while self.is_success():  # an episode never starts at its target
-            self.target = self.sample_free_point(self.np_random)
+            self.target = self.sample_start(self.np_random)
         self.steps = 0
         if options:
             if "state" in options:
@@ -178,31 +195,36 @@ class TwoRoomEnv(gym.Env):
 
     def set_state(self, state) -> None:
         """Place the agent at `state` = (x, y)."""
-        self.pos = checked_state(state, (2,), "Two-Room", "state (x, y)")
+        self.pos = checked_state(state, (2,), "Two-Room", "state (x, y)").astype(np.float32)
 
     def set_goal_state(self, state) -> None:
         """The goal of a goal-conditioned episode: the agent position of a later state."""
-        self.target = checked_state(state, (2,), "Two-Room", "goal state (x, y)")
+        goal = checked_state(state, (2,), "Two-Room", "goal state (x, y)")
+        self.target = goal.astype(np.float32)
 
     def get_state(self) -> np.ndarray:
         return self.pos.astype(np.float32)
 
     def is_success(self) -> bool:
-        return bool(np.linalg.norm(self.pos - self.target) < self.layout.success_radius)
+        d = np.linalg.norm(self.pos.astype(np.float32) - self.target.astype(np.float32))
+        return bool(float(d) < self.layout.success_radius)
+
+    def render_canvas(self) -> np.ndarray:
+        """The 224 px frame: the agent's dot blended over the board (the target not drawn)."""
+        std = np.float32(self.layout.dot_std)
+        dx = self._grid - np.float32(self.pos[0])
+        dy = self._grid - np.float32(self.pos[1])
+        dot = np.exp(-(dy[:, None] ** 2 + dx[None, :] ** 2) / (np.float32(2) * std * std))
+        peak = dot.max()
+        if peak > 0:  # the brightest pixel is pure red wherever the agent is
+            dot = dot / peak
+        a = np.clip(dot, 0, 1)[..., None]
+        red = np.array([255, 0, 0], np.float32)
+        out = self._background.astype(np.float32) * (np.float32(1) - a) + red * a
+        return out.astype(np.uint8)  # truncation, as torch's .to(uint8)
 
     def render(self) -> np.ndarray:
-        """The agent as a red Gaussian dot (std 7 board units) over the board."""
-        std = self.layout.dot_std
-        gx = np.exp(-0.5 * ((self._grid - self.pos[0]) / std) ** 2)
-        gy = np.exp(-0.5 * ((self._grid - self.pos[1]) / std) ** 2)
-        dot = np.outer(gy, gx)  # rows = y, cols = x
-        peak = dot.max()
-        if peak > 0:  # as TwoRoom-v1: the brightest pixel is pure red at any image size
-            dot /= peak
-        img = self._background.astype(np.float32)
-        img[..., 0] += (255.0 - img[..., 0]) * dot  # towards pure red (255, 0, 0)
-        img[..., 1:] *= (1.0 - dot)[..., None]
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        return pipeline_resize(self.render_canvas(), self.image_size)
 
     def _obs(self) -> dict:
         return {
