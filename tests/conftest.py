@@ -58,7 +58,8 @@ def randomise_zero_init(model, std=0.05, seed=0):
 
 def replay_hit_rate(env, data_path, windows: int = 60, seed: int = 0) -> float:
     """Fraction of random 25-step windows in which replaying the recorded actions from
-    the recorded start state satisfies the env's success test for the state 25 later."""
+    the recorded start state reaches the state 25 later: the env's success test holds
+    at some step, as the evaluation protocol counts it (a success ends the episode)."""
     import h5py
     import hdf5plugin  # noqa: F401  (blosc filter)
     import numpy as np
@@ -74,9 +75,12 @@ def replay_hit_rate(env, data_path, windows: int = 60, seed: int = 0) -> float:
         s = ep_off[e] + rng.integers(ep_len[e] - 25)
         env.set_state(state[s])
         env.set_goal_state(state[s + 25])
+        reached = env.is_success()
         for t in range(25):
-            env.step(action[s + t])
-        hits += env.is_success()
+            if reached:
+                break
+            reached = env.step(action[s + t])[2]
+        hits += reached
     return hits / windows
 
 

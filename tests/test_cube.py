@@ -108,14 +108,14 @@ def test_frame_is_ogbench_visual_cube_single_at_the_same_state():
     import gymnasium as gym
     import ogbench  # noqa: F401  (registers the envs)
 
-    ours = CubeEnv(look="original")
+    ours = CubeEnv(image_size=224, look="original")  # the benchmark renders at 224
     ours.reset(seed=3)
     og = gym.make(
         "visual-cube-single-v0",
         mode="data_collection",
         terminate_at_goal=False,
-        width=64,
-        height=64,
+        width=224,
+        height=224,
     ).unwrapped
     og.reset(seed=3)
     ours.step(np.array([0.3, -0.2, 0.1, 0.0, 0.5]))  # a state after a step, not a reset

@@ -5,7 +5,7 @@ import pytest
 
 from qantara import envs
 from qantara.data.collect import collect
-from qantara.envs.pusht import AGENT_RADIUS, BOARD, FIXED_GOAL, PushTEnv, coverage, tee_world
+from qantara.envs.pusht import FIXED_GOAL, PushTEnv, coverage
 
 from .conftest import replay_hit_rate, same_bytes
 
@@ -73,18 +73,22 @@ def test_fixed_task_uses_coverage():
     assert not env.is_success()
 
 
-def test_agent_and_block_never_leave_the_board():
+def test_the_agent_may_leave_the_board_as_the_benchmarks_does():
     env = PushTEnv()
-    rng = np.random.default_rng(0)
-    for ep in range(3):
-        env.reset(seed=ep)
-        for _ in range(150):
-            env.step(rng.uniform(-1, 1, 2))
-            s = env.get_state()
-            assert AGENT_RADIUS - 1e-6 <= s[0] <= BOARD - AGENT_RADIUS + 1e-6
-            assert AGENT_RADIUS - 1e-6 <= s[1] <= BOARD - AGENT_RADIUS + 1e-6
-            pts = np.concatenate(tee_world(*s[2:5]))
-            assert pts.min() > 0 and pts.max() < BOARD
+    env.reset(seed=0, options={"state": [100.0, 256.0, 300.0, 300.0, 0.0, 0.0, 0.0]})
+    for _ in range(20):
+        env.step([-1.0, 0.0])  # straight into the left wall: a kinematic agent passes it
+    assert env.get_state()[0] < 0
+
+
+def test_velocity_carries_across_steps_and_setting_a_state_runs_a_physics_step():
+    env = PushTEnv()
+    env.reset(seed=0, options={"state": [100.0, 100.0, 300.0, 300.0, 0.0, 0.0, 0.0]})
+    env.step([0.5, 0.0])
+    vx = env.get_state()[5]
+    assert vx != 0.0  # the agent keeps its velocity into the next step
+    env.set_state([100.0, 100.0, 300.0, 300.0, 0.0, 50.0, 0.0])
+    assert env.get_state()[0] == pytest.approx(100.0 + 50.0 * 0.01)  # one step of 0.01 s
 
 
 def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
@@ -92,8 +96,11 @@ def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
         state, px = f["state"][9], f["pixels"][9]
     env = PushTEnv()
     env.reset(seed=0)
-    env.set_state(state)
-    assert np.array_equal(env.render(), px)  # the recorded state reproduces the frame
+    env.set_state(state[:5])  # at rest: setting a state runs one physics step
+    frame = env.render().astype(int)
+    moved = np.abs(frame - px).mean()
+    env.set_state(state[:5] - [0, 0, 40, 0, 0])  # the block 40 px away looks different
+    assert moved < 0.5 < np.abs(env.render().astype(int) - px).mean()
     assert replay_hit_rate(env, pusht_file) >= 0.95
 
 

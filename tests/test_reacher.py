@@ -23,7 +23,7 @@ def test_same_seed_same_bytes(reacher_file, tmp_path):
     assert same_bytes(reacher_file, again)
 
 
-def test_success_on_hand_placed_states_with_shoulder_wrap():
+def test_success_on_hand_placed_states_without_a_shoulder_wrap():
     env = ReacherEnv(render_pixels=False)
     env.reset(seed=0)
     env.set_goal_state([0.5, -1.0, 0, 0, 0.1, 0.1])
@@ -31,8 +31,9 @@ def test_success_on_hand_placed_states_with_shoulder_wrap():
     assert env.is_success()
     env.set_state([0.5 + 0.06, -1.0, 0, 0, 0.1, 0.1])
     assert not env.is_success()
-    env.set_state([0.5 + 2 * np.pi + 0.01, -1.0, 0, 0, 0.1, 0.1])  # a full turn: same pose
-    assert env.is_success()
+    # a full turn is the same picture, but the benchmark compares raw angles: not the goal
+    env.set_state([0.5 + 2 * np.pi + 0.01, -1.0, 0, 0, 0.1, 0.1])
+    assert not env.is_success()
     env.set_state([0.5, -1.0 + 0.06, 0, 0, 0.1, 0.1])
     assert not env.is_success()
     assert wrap(np.pi + 0.1) == pytest.approx(-np.pi + 0.1)
@@ -73,7 +74,8 @@ def test_replaying_recorded_actions_reaches_the_recorded_qpos(reacher_file):
     env = ReacherEnv()
     env.reset(seed=0)
     env.set_state(state)
-    assert np.array_equal(env.render(), px)  # the recorded state reproduces the frame
+    # the recorded state (float32) reproduces the frame up to a pixel's rounding
+    assert np.abs(env.render().astype(int) - px).mean() < 0.05
     env.render_pixels = False
     assert replay_hit_rate(env, reacher_file) >= 0.95
 
@@ -97,19 +99,19 @@ def test_the_target_is_invisible_unless_asked_for():
     assert frames[False] and not frames[True]
 
 
-def test_success_is_checked_after_every_physics_substep():
+def test_a_step_ends_at_the_first_repeat_that_reaches_the_goal():
     env = ReacherEnv(render_pixels=False)
     env.reset(seed=0)
-    start = [0.0, 0.0, 6.0, 0.0, 0.1, 0.1]  # the shoulder turning fast: 0.12 rad a substep
+    start = [0.0, 0.0, 6.0, 0.0, 0.1, 0.1]  # the shoulder turning fast: 0.12 rad a repeat
     env.set_state(start)
     env.physics.set_control([0.0, 0.0])
     env.physics.step()
-    passed = env.physics.data.qpos.copy()  # the pose after the first of the two substeps
+    passed = env.physics.data.qpos.copy()  # the pose after the first of the two repeats
     env.set_state(start)
     env.set_goal_state(passed)
-    _, reward, _, _, info = env.step([0.0, 0.0])
-    assert not env.is_success()  # at the end of the step it has moved on
-    assert info["success"] and reward == 1.0  # but it was there in between
+    _, reward, terminated, _, info = env.step([0.0, 0.0])
+    assert terminated and info["success"] and reward == 1.0
+    np.testing.assert_array_equal(env.physics.data.qpos, passed)  # the second repeat skipped
 
 
 def test_random_collector_and_qpos_columns(tmp_path):

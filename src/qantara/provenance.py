@@ -25,6 +25,9 @@ PACKAGES = (
     "dm_control",
     "pymunk",
     "ogbench",
+    "pygame",
+    "opencv-python-headless",
+    "stable-worldmodel",  # the conformance oracle (a test dependency)
     "tyro",
 )
 

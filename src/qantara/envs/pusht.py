@@ -144,7 +144,9 @@ class PushTEnv(gym.Env):
         shapes = [pymunk.Poly(self.block, p) for p in (bar, stem)]
         for shape in shapes:
             shape.color = BLOCK_COLOR
-        self.block.center_of_gravity = (shapes[0].center_of_gravity + shapes[1].center_of_gravity) / 2
+        self.block.center_of_gravity = (
+            shapes[0].center_of_gravity + shapes[1].center_of_gravity
+        ) / 2
         self.block.position = (float(pose[2]), float(pose[3]))
         self.block.angle = float(pose[4])
         self.space.add(self.block, *shapes)
