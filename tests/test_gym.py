@@ -40,3 +40,15 @@ def test_a_render_mode_other_than_rgb_array_is_refused():
 
     with pytest.raises(ConfigError, match="render_mode"):
         qantara.envs.make("tworoom", render_mode="human")
+
+
+@pytest.mark.parametrize("name", ["tworoom", "pusht", "reacher", "cube"])
+def test_a_reset_samples_a_goal_and_success_terminates_the_episode(name):
+    env = qantara.envs.make(name, render_pixels=False) if name != "tworoom" else None
+    env = env or qantara.envs.make(name)
+    for seed in range(3):  # never the start pose: not solved at reset
+        _, info = env.reset(seed=seed)
+        assert not info["is_success"]
+    env.set_goal_state(env.get_state())  # the goal where the agent already is
+    _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape))
+    assert terminated and info["is_success"] and reward == 1.0 and not truncated

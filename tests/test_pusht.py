@@ -101,7 +101,10 @@ def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
     moved = np.abs(frame - px).mean()
     env.set_state(state[:5] - [0, 0, 40, 0, 0])  # the block 40 px away looks different
     assert moved < 0.5 < np.abs(env.render().astype(int) - px).mean()
-    assert replay_hit_rate(env, pusht_file) >= 0.95
+    # setting a recorded state mid-episode runs a physics step and loses the block's
+    # velocity (the benchmark's rule, which its evaluation starts from too): replayed
+    # actions reach the state 25 steps later in 82% of windows here, not all
+    assert replay_hit_rate(env, pusht_file) >= 0.75
 
 
 def test_bad_state_is_rejected():

@@ -243,8 +243,8 @@ def run(
     """Compare `sequences` sequences of `steps` steps of env `name` with the benchmark.
 
     Kinds rotate over KINDS[name]; every other sequence aims at the state GOAL_AHEAD
-    steps on along its own actions (so success flags are tested) and ends at the first
-    success, as an episode does; the others aim at an unrelated state. Frames are
+    steps on along its own actions (so success flags are tested), the others at an
+    unrelated state. Every sequence ends at its first success, as an episode does. Frames are
     compared at the end of every `frames_every`-th sequence.
     """
     from tqdm import tqdm
@@ -280,7 +280,7 @@ def run(
             )
             seq.ours_success.append(ours_success)
             seq.theirs_success.append(theirs_success)
-            if i % 2 == 1 and (ours_success or theirs_success):
+            if ours_success or theirs_success:
                 break  # the episode is over (dm_control would reset the benchmark's Reacher)
         if frames_every and i % frames_every == 0:
             mine, reference = {}, _frame(name, theirs)
