@@ -34,6 +34,11 @@ REPEATS_SHORT=$((REPEATS < 3 ? REPEATS : 3))
 CKPT=$C/tworoom-cpu-s11
 mkdir -p "$D" "$R" "$RUNS"
 
+# the environments against stable-worldmodel's own code, and the collection speed of
+# each look (issue 38; the benchmark's look is every env's default)
+.venv/bin/python benchmarks/conformance.py --out "$R/conformance.json"
+.venv/bin/python benchmarks/look_rates.py --steps 20 --out "$R/collect-looks.json"
+
 # the suite (issue 14): per env and seed, the datasets (training: collector seed 1;
 # evaluation starts: seed 777), a cpu-preset run of $STEPS steps, all three paradigms on
 # 50 episodes x 3 eval seeds, the shipped weights checkpoints/ENV-cpu-sSEED, then the table.
