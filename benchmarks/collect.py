@@ -69,8 +69,15 @@ def pusht_stats(f) -> dict:
                 "max": int((ep_len[done] - 1).max()) if done.any() else None,
             },
         }
+    # a step moves the block when it shifts > 0.5 px or turns > 0.5 deg (within episodes)
+    inside = np.ones(len(st) - 1, bool)
+    inside[(off + ep_len - 1)[:-1]] = False  # no step across an episode boundary
+    shift = np.linalg.norm(np.diff(st[:, 2:4], axis=0), axis=1)
+    spin = np.degrees(np.abs(wrap(np.diff(st[:, 4]))))
+    pushing = ((shift > 0.5) | (spin > 0.5))[inside]
     return {
         **out,
+        "steps_moving_block": float(pushing.mean()),
         "action_std_per_axis": act.std(0).tolist(),
         "dino_wm_human_demo_action_std_per_axis": 0.20,
         "windows": len(rows),
@@ -83,6 +90,16 @@ def pusht_stats(f) -> dict:
             for code, name in enumerate(("weak", "edges", "expert"))
         },
     }
+
+
+def cube_stats(f) -> dict:
+    from qantara.envs.cube import CUBE_QPOS, SUCCESS_RADIUS
+
+    qpos = f["qpos"][()]
+    rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
+    cube = qpos[:, CUBE_QPOS]
+    still = np.linalg.norm(cube[rows + GOAL] - cube[rows], axis=1) <= SUCCESS_RADIUS
+    return {"windows": len(rows), "windows_cube_within_0.04m_25_steps_later": float(still.mean())}
 
 
 def reacher_stats(f) -> dict:
@@ -111,7 +128,12 @@ def tworoom_stats(f) -> dict:
     L, rng = TwoRoomLayout(), np.random.default_rng(0)
     steps = np.clip(np.array([1.0, 0.0]) + rng.normal(0.0, 2.0, (20000, GOAL, 2)), -1, 1)
     walk = L.speed * steps.sum(1)
+    st = f["state"][()]
+    crossed = np.array(
+        [len(np.unique(st[o : o + n, 0] < L.wall_x)) == 2 for o, n in zip(off, ep_len)]
+    )
     return {
+        "episodes_crossing_the_door": float(crossed.mean()),
         "episodes_arriving": float(reached[off + ep_len - 1].mean()),
         "free_space_walks_ending_within_16_of_their_start": float(
             np.mean(np.linalg.norm(walk, axis=1) < L.success_radius)
@@ -129,7 +151,12 @@ def lengths(f) -> dict:
     }
 
 
-STATS = {"pusht": pusht_stats, "reacher": reacher_stats, "tworoom": tworoom_stats}
+STATS = {
+    "pusht": pusht_stats,
+    "reacher": reacher_stats,
+    "tworoom": tworoom_stats,
+    "cube": cube_stats,
+}
 
 
 def main() -> None:
@@ -138,8 +165,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--render-every", type=int, help="cube: render 1 row in k")
-    ap.add_argument("--look", choices=["fast", "original"], help="cube: rendering look")
-    ap.add_argument("--policy", help="the collector (pusht, reacher: see qantara collect)")
+    ap.add_argument("--look", choices=["fast", "original"], help="cube, reacher: rendering look")
+    ap.add_argument("--policy", help="the collector (see qantara collect)")
     ap.add_argument("--out")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -168,7 +195,8 @@ def main() -> None:
             if args.env in STATS:
                 doc["data"].update(STATS[args.env](f))
         doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
-    suffix = f"-{args.policy}" if args.policy and args.policy != "expert" else ""
+    default = envs.spec(args.env).policies[:1]
+    suffix = f"-{args.policy}" if args.policy and (args.policy,) != default else ""
     out = Path(args.out or f"results/collect-{args.env}{suffix}.json")
     write_result(out, doc)
 

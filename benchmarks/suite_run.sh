@@ -24,7 +24,8 @@ SEED=$2
 STEPS=${3:-5000}
 MODEL=${4:-qantara}
 SUITE_POLICY=""   # the env's default collector
-[ "$ENV" = reacher ] && SUITE_POLICY=mixed
+# Reacher trains on the expert alone (noise 0.2) and evaluates on random-policy data, as LeWM;
+# `TRAIN_POLICY=mixed` is the former recipe, a labelled variant
 # TRAIN_POLICY names another training collector (an experiment, e.g. reacher `expert`): its
 # data and run are named ENV-POLICY, and the suite table leaves them out
 TRAIN_POLICY=${TRAIN_POLICY:-$SUITE_POLICY}

@@ -9,11 +9,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "2")
 
 @pytest.fixture(scope="session")
 def tworoom_file(tmp_path_factory):
-    """A small Two-Room dataset shared by the tests (40 episodes x 60 steps)."""
+    """A small Two-Room dataset shared by the tests (40 episodes of at most 100 steps)."""
     from qantara.data.collect import collect
 
     path = tmp_path_factory.mktemp("data") / "tworoom.h5"
-    collect("tworoom", 40, path, seed=3, workers=1, max_steps=60, progress=False)
+    collect("tworoom", 40, path, seed=3, workers=1, max_steps=100, progress=False)
     return path
 
 

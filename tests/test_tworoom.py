@@ -111,7 +111,7 @@ def test_episodes_end_on_arrival_and_lengths_vary(tworoom_file):
     assert len(set(ep_len.tolist())) > 5
     for n, o in zip(ep_len, off):
         assert reached[o : o + n - 1].sum() == 0  # nothing after the arrival
-        assert reached[o + n - 1] == 1 or n == 61  # arrived, or ran out of steps
+        assert reached[o + n - 1] == 1 or n == 101  # arrived, or ran out of steps
 
 
 def test_few_windows_start_solved(tmp_path):
@@ -132,12 +132,17 @@ def test_bad_action_is_rejected():
         env.step([np.nan, 0.0])
 
 
-def test_expert_reaches_its_target_in_most_episodes(tmp_path):
+def test_far_targets_give_the_papers_long_episodes(tmp_path):
     path = tmp_path / "tr.h5"
     collect("tworoom", 60, path, seed=2, workers=1, progress=False)
     with h5py.File(path) as f:
-        reached, ep_len = f["reached"][()], f["ep_len"][()]
-    assert reached.sum() / len(ep_len) >= 0.5
+        reached, ep_len, st = f["reached"][()], f["ep_len"][()], f["state"][()]
+        target, off = f["target"][()], f["ep_offset"][()]
+    steps = ep_len - 1
+    assert 80 <= steps.mean() <= 100  # the paper's data average 92 steps
+    assert reached.sum() / len(ep_len) >= 0.3  # the noisy expert arrives in part of them
+    # every target lies in the other room from its episode's start
+    assert np.all((st[off, 0] < 112) != (target[off, 0] < 112))
 
 
 def test_replaying_recorded_actions_reaches_the_recorded_goal(tworoom_file):
@@ -177,10 +182,10 @@ def test_collect_cli_selects_the_cube_look_and_checks_options(tmp_path, capsys):
 
     out = tmp_path / "c.h5"
     args = ["collect", "cube", "--episodes", "1", "--max-steps", "2", "--workers", "1"]
-    assert cli(args + ["--out", str(out), "--look", "original"]) == 0
+    assert cli(args + ["--out", str(out), "--look", "fast"]) == 0
     with h5py.File(out) as f:
-        assert json.loads(f.attrs["env_kwargs"])["look"] == "original"
+        assert json.loads(f.attrs["env_kwargs"])["look"] == "fast"
     rc = cli(["collect", "tworoom", "--episodes", "1", "--out", str(out), "--look", "fast"])
-    assert rc == 2 and "--look is Cube's option" in capsys.readouterr().err
+    assert rc == 2 and "--look is Cube's and Reacher's option" in capsys.readouterr().err
     rc = cli(["collect", "tworoom", "--episodes", "1", "--out", str(out), "--policy", "random"])
     assert rc == 2 and "unknown collector policy" in capsys.readouterr().err

@@ -26,8 +26,8 @@ def cmd_collect(args) -> int:
         kw["policy"] = args.policy
     env_kwargs = {}
     if args.look:
-        if args.env != "cube":
-            raise ConfigError(f"--look is Cube's option, not {args.env}'s")
+        if args.env not in ("cube", "reacher"):
+            raise ConfigError(f"--look is Cube's and Reacher's option, not {args.env}'s")
         env_kwargs["look"] = args.look
     stats = collect(
         args.env,
@@ -138,7 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         "reacher expert|random|mixed (default expert)",
     )
     c.add_argument(
-        "--look", choices=["fast", "original"], help="cube: fast (default) or ogbench's picture"
+        "--look",
+        choices=["fast", "original"],
+        help="cube, reacher: original (default, the benchmark's picture) or fast (a quicker look)",
     )
     c.add_argument("--results", help="also write the collection rate to this JSON file")
     c.set_defaults(fn=cmd_collect)

@@ -87,7 +87,9 @@ register(
         "qantara.envs.tworoom",
         "TwoRoomEnv",
         2,
-        "TwoRoom-v1 navigation, noisy door-then-target expert, episodes end on arrival",
+        "TwoRoom-v1 navigation, noisy door-then-target expert toward a target in the other "
+        "room >= 25 steps away, episodes end on arrival",
+        policies=("expert", "uniform"),
         gym_id="qantara/TwoRoom-v0",
     )
 )
@@ -122,8 +124,8 @@ register(
         "qantara.envs.reacher",
         "ReacherEnv",
         2,
-        "DMC Reacher-Hard, noisy IK+PD expert with internal targets every 30-50 steps "
-        "(or uniform random actions)",
+        "DMC Reacher-Hard, IK+PD expert with N(0, 0.2^2) action noise and internal targets "
+        "every 30-50 steps (or uniform random actions, or half each)",
         episode_steps=200,
         policies=("expert", "random", "mixed"),
         gym_id="qantara/ReacherHard-v0",
@@ -135,8 +137,10 @@ register(
         "qantara.envs.cube",
         "CubeEnv",
         5,
-        "OGBench visual-cube-single, ogbench's plan oracle (noise 0.1, smoothing 0.5)",
+        "OGBench visual-cube-single, ogbench's Markov oracle with per-episode noise "
+        "xi ~ U(0, 0.1) (or its plan oracle)",
         episode_steps=200,
+        policies=("markov", "plan"),
         gym_id="qantara/CubeSingle-v0",
     )
 )

@@ -253,20 +253,39 @@ class CubeEnv(gym.Env):
         return {"pixels": px, "proprio": proprio.astype(np.float32)}
 
 
-def collect_episode(
-    env: CubeEnv, rng: np.random.Generator, max_steps: int = 200, render_every: int = 1
-) -> dict:
-    """ogbench's plan oracle (noise 0.1, smoothing 0.5), a new target whenever it is done.
+POLICIES = ("markov", "plan")
+MARKOV_NOISE = 0.1  # xi ~ U(0, 0.1) per episode, as stable-worldmodel's Cube collector
+NOISE_SCALE = np.array([1.0, 1.0, 1.0, 3.0, 10.0])  # xyz, yaw, gripper
 
-    With render_every = k > 1 only rows with step % k == 0 are rendered (the rows
-    a clip with frameskip k starting on such a row reads); `rendered` marks them.
+
+def collect_episode(
+    env: CubeEnv,
+    rng: np.random.Generator,
+    max_steps: int = 200,
+    render_every: int = 1,
+    policy: str = "markov",
+) -> dict:
+    """One episode of ogbench's scripted oracle, a new target whenever it is done.
+
+    `markov` (default, stable-worldmodel's Cube collector since February 2026): the
+    Markov oracle (min_norm 0.4) plus N(0, (xi x [1, 1, 1, 3, 10])^2) action noise, xi
+    drawn per episode from U(0, 0.1). `plan`: the plan oracle (noise 0.1, smoothing
+    0.5), whose cube stays put in more windows. With render_every = k > 1 only rows with
+    step % k == 0 are rendered (the rows a clip with frameskip k starting on such a row
+    reads); `rendered` marks them.
     """
+    from ogbench.manipspace.oracles.markov.cube_markov import CubeMarkovOracle
     from ogbench.manipspace.oracles.plan.cube_plan import CubePlanOracle
 
-    np.random.seed(int(rng.integers(2**31)))  # the oracle draws from numpy's global RNG
+    if policy not in POLICIES:
+        raise ConfigError(f"Cube policy must be one of {POLICIES}, got {policy!r}")
+    np.random.seed(int(rng.integers(2**31)))  # the oracles draw from numpy's global RNG
     env.reset(seed=int(rng.integers(2**31)))
     og = env._og
-    oracle = CubePlanOracle(env=og, noise=0.1, noise_smoothing=0.5)
+    if policy == "markov":
+        oracle, xi = CubeMarkovOracle(env=og, min_norm=0.4), rng.uniform(0, MARKOV_NOISE)
+    else:
+        oracle, xi = CubePlanOracle(env=og, noise=0.1, noise_smoothing=0.5), 0.0
     ob, info = og.set_new_target()
     env._info = info
     oracle.reset(ob, info)
@@ -291,7 +310,10 @@ def collect_episode(
                 ob, info = og.set_new_target()
                 env._info = info
                 oracle.reset(ob, info)
-            a = np.clip(oracle.select_action(None, env._info), -1, 1).astype(np.float32)
+            a = np.asarray(oracle.select_action(None, env._info), np.float64)
+            if xi > 0:
+                a = a + rng.normal(0.0, xi * NOISE_SCALE)
+            a = np.clip(a, -1, 1).astype(np.float32)
             rows["action"].append(a)
             env.step(a)
             record(t + 1)

@@ -3,7 +3,8 @@
 DINO-WM's Push-T data are human demonstrations heading for the goal drawn on the
 canvas: that is what lets a goal-blind policy read where to go off the picture.
 No such demonstrator can be downloaded here, so this one plans with the env's own
-physics as its model (a step is a pure function of state and action): every few
+physics as its model (a fresh space set to the current state; the block's own
+velocity, not in the state, is ~0 between steps as damping 0 stops it): every few
 steps it simulates a set of candidate pushes (a contact point on an outer face
 of the T, a direction near the inward normal, a length) from the current state
 and keeps the one that leaves the T's outline closest to the goal's. It then
@@ -57,6 +58,7 @@ class FixedGoalExpert:
         s = state.copy()
         if not np.array_equal(start, state[:2]):  # the agent arrives there and stops
             s[:2], s[5:7] = start, 0.0
+        self.sim._build(s)  # a fresh space: no contact memory of the last simulation
         self.sim.set_state(s)
         for a in actions:
             self.sim.step(a)

@@ -181,13 +181,14 @@ def inverse_kinematics(point, q_now) -> np.ndarray:
 
 
 class ReacherExpert:
-    """IK + PD: u = clip(10 (q* - q) - 0.5 qdot, -1, 1), plus N(0, sigma) action noise.
+    """IK + PD: u = clip(10 (q* - q) - 0.5 qdot, -1, 1), plus N(0, sigma^2) action noise
+    (sigma 0.2, the noise of LeWM's Reacher collector).
 
     The shoulder error is wrapped (it turns freely); the wrist is limited to
     +-2.79 rad, so its error is not (wrapping would push it through its stop).
     """
 
-    def __init__(self, env: ReacherEnv, rng: np.random.Generator, noise: float = 0.3):
+    def __init__(self, env: ReacherEnv, rng: np.random.Generator, noise: float = 0.2):
         self.env, self.rng, self.noise = env, rng, noise
         self.q_goal = env.physics.data.qpos.copy()
 

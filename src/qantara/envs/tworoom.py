@@ -279,15 +279,45 @@ class TwoRoomExpert:
         return self.last
 
 
-def collect_episode(env: TwoRoomEnv, rng: np.random.Generator, max_steps: int = 100) -> dict:
-    """One expert episode from a random start to a random target: it ends on arrival
-    (within 16) or after `max_steps` steps, so lengths vary.
+def far_target(
+    layout: TwoRoomLayout, agent: np.ndarray, rng: np.random.Generator, min_steps: int = 25
+) -> np.ndarray:
+    """stable-worldmodel's target rule of 1-13 February 2026, the one that reproduces the
+    paper's data (92 steps an episode on average): uniform over [14, 209]^2, in the other
+    room, outside the wall's band, and at least `min_steps` steps of path through the
+    door's centre ((|agent - door| + |door - target|) / speed)."""
+    L, door = layout, np.array([layout.wall_x, layout.door_y])
+    for _ in range(100_000):
+        t = rng.uniform(L.border, WORLD - L.border - 1, 2).astype(np.float32)
+        if room_of(L, float(t[0])) == room_of(L, float(agent[0])) or in_wall_band(L, float(t[0])):
+            continue
+        path = np.linalg.norm(agent - door) + np.linalg.norm(door - t)
+        if path / L.speed >= min_steps:
+            return t
+    raise ConfigError(f"no target {min_steps} steps from {agent} in the other room")
+
+
+POLICIES = ("expert", "uniform")
+
+
+def collect_episode(
+    env: TwoRoomEnv, rng: np.random.Generator, max_steps: int = 100, policy: str = "expert"
+) -> dict:
+    """One expert episode: it ends on arrival (within 16) or after `max_steps` steps, so
+    lengths vary. `expert` (default): the target by `far_target`, in the other room at
+    least 25 steps of path away (the paper's data); `uniform`: the target uniform over the
+    board, as stable-worldmodel samples it today (half the episodes never cross the door).
 
     Returns per-row arrays: pixels, action (last row NaN), proprio, state, pos_agent
     (stable-worldmodel's name for the agent position), target, and `reached`
     (1 on the row where the agent arrived).
     """
+    if policy not in POLICIES:
+        raise ConfigError(f"Two-Room policy must be one of {POLICIES}, got {policy!r}")
     obs, _ = env.reset(seed=int(rng.integers(2**31)))
+    if policy == "expert":
+        env.set_goal_state(far_target(env.layout, env.get_state(), rng))
+        obs = env._obs()
     expert = TwoRoomExpert(env, rng)
     names = ("pixels", "action", "proprio", "state", "pos_agent", "target", "reached")
     rows: dict[str, list] = {k: [] for k in names}
