@@ -7,10 +7,13 @@ physics as its model (a fresh space set to the current state; the block's own
 velocity, not in the state, is ~0 between steps as damping 0 stops it): every few
 steps it simulates a set of candidate pushes (a contact point on an outer face
 of the T, a direction near the inward normal, a length) from the current state
-and keeps the one that leaves the T's outline closest to the goal's. It then
-walks around the block to the contact point and pushes. The pace is kept near
-the human demos' (action std ~0.2 per axis, in units of 100 px), and a little
-action noise is added.
+and keeps the one that removes the most error per env step, the walk to it
+counted three times over (so pushes near the agent win). It then walks around
+the block to the contact point (at 0.45, 1.5x the pushing pace) and pushes.
+After a push it keeps contact while it can: short pushes from where it touches
+the T are simulated and the best is taken while it removes >= 0.2 px of error
+an env step. Pushes keep the human demos' pace (at most 0.3, in units of
+100 px; their action std is ~0.2 per axis), and a little action noise is added.
 """
 
 from __future__ import annotations
@@ -37,9 +40,30 @@ class FixedGoalExpert:
         candidates: int = 36,
         max_action: float = 0.3,
         noise: float = 0.03,
+        travel_weight: float = 3.0,
+        near: float = 110.0,
+        here_candidates: int = 12,
+        cone: float = 1.2,
+        keep_contact: bool = True,
+        follow_steps: int = 5,
+        follow_gain: float = 0.2,
+        travel_action: float = 0.45,
     ):
         self.env, self.rng, self.goal = env, rng, np.asarray(goal, np.float64)
         self.candidates, self.max_action, self.noise = candidates, max_action, noise
+        # an env step walking to a push costs `travel_weight` pushing steps: above 1 the
+        # expert prefers to keep pushing from where it is in contact
+        self.travel_weight, self.near = travel_weight, near
+        self.here_candidates, self.cone = here_candidates, cone
+        # keeping contact: after a push, short pushes from where the agent touches the T
+        # are simulated and the best continues while it removes `follow_gain` px of error
+        # an env step (human demonstrators stay on the block; walking round it is rarer)
+        self.travel_action = travel_action  # the walk between pushes (in units of 100 px)
+        self.keep_contact, self.follow_steps, self.follow_gain = (
+            keep_contact,
+            follow_steps,
+            follow_gain,
+        )
         self.sim = PushTEnv(image_size=16, render_pixels=False)  # the planning model
         self.route: list[np.ndarray] = []  # waypoints to the current push's start
         self.pushes: list[np.ndarray] = []  # the simulated push, replayed action by action
@@ -73,22 +97,22 @@ class FixedGoalExpert:
         outline = tee_outline(*pose)
         edges = np.roll(outline, -1, axis=0) - outline
         lengths = np.linalg.norm(edges, axis=1)
+
         # the best push is the one that removes the most error per env step it costs,
         # travel to its start included
-        step_px = self.max_action * ACTION_SCALE * 0.6
-
         def rate(err, start, actions):
-            travel = np.linalg.norm(start - state[:2]) / step_px
+            walk_px = self.travel_action * ACTION_SCALE * 0.6
+            travel = self.travel_weight * self._path_px(state, start) / walk_px
             return (err_now - err) / (travel + len(actions) + 2.0)
 
         best = (0.0, None)
         # pushes from where the agent is (no travel: how a person keeps pushing)
         here = state[:2]
         to_block = np.asarray(self.env.block.position) - here
-        if np.linalg.norm(to_block) < 110.0:
+        if np.linalg.norm(to_block) < self.near:
             base = np.arctan2(to_block[1], to_block[0])
-            for _ in range(self.candidates // 3):
-                ang = base + self.rng.uniform(-0.8, 0.8)
+            for _ in range(self.here_candidates):
+                ang = base + self.rng.uniform(-self.cone, self.cone)
                 direction = np.array([np.cos(ang), np.sin(ang)])
                 length = self.rng.uniform(4.0, float(np.clip(1.5 * err_now, 8.0, 100.0)))
                 actions = self._push_actions(direction, length, err_now)
@@ -122,6 +146,37 @@ class FixedGoalExpert:
         self.pushes = list(actions)
         self.settle = not here  # the simulated push started at rest
 
+    def follow(self) -> list[np.ndarray] | None:
+        """The best short push from the agent's current contact with the T, or None when
+        the agent is off the T or no short push removes enough error."""
+        from shapely.geometry import Point, Polygon
+
+        state = self.env.get_state()
+        here = state[:2]
+        tee = Polygon(tee_outline(*state[2:5]))
+        if tee.distance(Point(here)) > AGENT_RADIUS + 6.0:
+            return None
+        err_now = keypoint_error(state[2:5], self.goal)
+        centre = np.asarray(tee.centroid.coords[0])
+        base = np.arctan2(*(centre - here)[::-1])
+        best, best_gain = None, self.follow_gain * self.follow_steps
+        for ang in base + np.linspace(-self.cone, self.cone, 9):
+            direction = np.array([np.cos(ang), np.sin(ang)])
+            mag = self.max_action * float(np.clip(err_now / 30.0, 0.35, 1.0))
+            actions = [direction * mag] * self.follow_steps
+            after = self._simulate(state, here, actions)
+            gain = err_now - keypoint_error(after[2:5], self.goal)
+            if gain > best_gain:
+                best, best_gain = actions, gain
+        return best
+
+    def _path_px(self, state: np.ndarray, start: np.ndarray) -> float:
+        """The length of the walk to `start`: straight, or round the T by `_detour`."""
+        if np.array_equal(start, state[:2]):
+            return 0.0
+        points = [state[:2], *self._detour(state, start), start]
+        return float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:])))
+
     def _detour(self, state: np.ndarray, start: np.ndarray) -> list[np.ndarray]:
         """Waypoints around the block from the agent to `start` that keep clear of it."""
         from shapely.geometry import LineString, Polygon
@@ -147,18 +202,27 @@ class FixedGoalExpert:
     def __call__(self) -> np.ndarray:
         env = self.env
         pos, vel = np.asarray(env.agent.position), np.asarray(env.agent.velocity)
-        while self.route and np.linalg.norm(self.route[0] - pos) < 4.0:
+        # pass through the detour's waypoints (within 20 px), stop precisely at the last
+        while self.route and np.linalg.norm(self.route[0] - pos) < (
+            4.0 if len(self.route) == 1 else 20.0
+        ):
             self.route.pop(0)
             self.age = 0
         self.age += 1
         if self.route and self.age > 12:  # blocked on the way (the block is in it): replan
             self.route, self.pushes = [], []
         if not self.route and not self.pushes:
-            self.plan()
+            followed = self.follow() if self.keep_contact else None
+            if followed:
+                self.pushes = followed
+            else:
+                self.plan()
             self.age = 0
-        if self.route:  # travel, with a little noise
+        if self.route:  # travel, with a little noise; full pace past intermediate waypoints
             delta = (self.route[0] - pos) / ACTION_SCALE
-            a = np.clip(delta, -self.max_action, self.max_action)
+            if len(self.route) > 1:
+                delta = delta / max(np.linalg.norm(delta), 1e-9) * self.travel_action
+            a = np.clip(delta, -self.travel_action, self.travel_action)
             a = a + self.rng.normal(0.0, self.noise, 2)
         elif self.settle and np.linalg.norm(vel) > 20.0:
             a = np.zeros(2)  # come to rest at the start: the push is then the simulated one
