@@ -4,12 +4,14 @@ Every env: episode lengths and the fraction of 25-step windows that start alread
 solved. Push-T: the collector's action std (DINO-WM's human demos: ~0.20 per axis),
 how far the block moves and turns over 25-step windows, and for the fixed-goal
 expert the fraction of episodes that end with coverage > 0.95 and their lengths.
-Reacher: the fraction of near-static steps. Writes results/collect-<env>.json.
+Reacher: the fraction of near-static steps. Two-Room: episodes crossing the door. Push-T: steps
+that move the block. Cube: windows whose cube stays within 0.04 m. Writes
+results/collect-<env>[-<policy>].json.
 
     python benchmarks/collect.py tworoom --episodes 200
     python benchmarks/collect.py pusht --episodes 50
     python benchmarks/collect.py reacher --episodes 40 [--policy random]
-    python benchmarks/collect.py cube --episodes 4 --render-every 5
+    python benchmarks/collect.py cube --episodes 10 --render-every 5 [--policy plan]
 """
 
 from __future__ import annotations
@@ -103,13 +105,12 @@ def cube_stats(f) -> dict:
 
 
 def reacher_stats(f) -> dict:
-    from qantara.envs.checks import wrap_angle as wrap
     from qantara.envs.reacher import TOLERANCE
 
     st = f["state"][()]
     rows = np.fromiter(windows(f["ep_len"][()], f["ep_offset"][()]), np.int64)
     speed = np.abs(st[:, 2:4]).max(1)
-    solved = np.all(np.abs(wrap(st[rows, :2] - st[rows + GOAL, :2])) < TOLERANCE, axis=1)
+    solved = np.all(np.abs(st[rows, :2] - st[rows + GOAL, :2]) < TOLERANCE, axis=1)  # no wrap
     return {
         "windows": len(rows),
         "near_static_step_fraction_qvel_below_0.1": float(np.mean(speed < 0.1)),

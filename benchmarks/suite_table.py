@@ -63,6 +63,13 @@ def _cells(runs: list, paradigms) -> dict:
             "started_solved": int(sum(c["started_solved"] for c in cells)),
             "episodes": int(sum(c["episodes"] for c in cells)),
             "latency_ms_per_step": _mean([c.get("latency_ms_per_step") for c in cells]),
+            "success_rate_block_must_move": _mean(
+                [c.get("success_rate_block_must_move") for c in cells]
+            ),
+            "precisions": sorted({c.get("predictor_precision", "?") for c in cells}),
+            "hosts": sorted(
+                {(d.get("provenance") or {}).get("cpu", "unrecorded") for _, _, d in runs}
+            ),
         }
     return out
 
@@ -144,6 +151,29 @@ def markdown(envs: dict) -> str:
     for env in ENVS:
         cells = [f"{cell(env, p)} / {TARGET[env].get(p, '-')} / {PAPER[env][p]}" for p in PARADIGMS]
         lines.append(f"| {env} | " + " | ".join(cells) + f" | {cell(env, 'gcbc', 'gcbc')} |")
+    lines += [
+        "",
+        "**What was hard**: Qantara's cells by start kind (SR %, mean over training seeds): "
+        "every episode (the protocol's headline), unsolved starts only, Push-T's goals that "
+        "need the block moved; the host CPU and predictor precision of each cell",
+        "",
+        "| env | paradigm | SR | SR unsolved starts | started solved / episodes | "
+        "SR block must move | hosts | precision |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def pct(x):
+        return "-" if x is None else f"{x:.1f}"
+
+    for env in ENVS:
+        for p, r in envs.get(env, {}).get("paradigms", {}).items():
+            lines.append(
+                f"| {env} | {p} | {pct(r['success_rate'])} | "
+                f"{pct(r['success_rate_unsolved_start'])} | "
+                f"{r['started_solved']} / {r['episodes']} | "
+                f"{pct(r.get('success_rate_block_must_move'))} | "
+                f"{'; '.join(r.get('hosts', []))} | {', '.join(r.get('precisions', []))} |"
+            )
     lines += [
         "",
         "**Wall time** on this 2-core machine, minutes per run (training; evaluation of every "

@@ -178,3 +178,14 @@ def test_rollout_segments_read_only_rendered_frames(cube_file):
     for _, s in seg["starts"]:
         assert rendered[s + 5 * np.arange(5)].all()
     assert (seg["frames"].reshape(len(seg["starts"]), 5, -1).max(-1) > 0).all()
+
+
+def test_the_markov_oracle_is_the_default_collector_and_the_plan_oracle_an_option():
+    from qantara import envs as registry
+    from qantara.errors import ConfigError
+
+    spec = registry.spec("cube")
+    assert spec.policies == ("markov", "plan")
+    spec.check_collector({"policy": "plan"})
+    with pytest.raises(ConfigError, match="markov, plan"):
+        spec.check_collector({"policy": "random"})

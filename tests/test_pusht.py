@@ -171,3 +171,36 @@ def test_the_expert_pushes_the_t_onto_the_drawn_goal(tmp_path):
     assert (collector == 2).all()
     steps = action[~np.isnan(action).any(1)]
     assert 0.1 < steps.std(0).mean() < 0.3  # about the human demos' 0.2 per axis
+
+
+def test_goal_subsets_mark_the_goals_that_need_the_block_moved():
+    from qantara import envs as registry
+
+    start = np.array([[100.0, 100, 256, 256, 0.0, 0, 0]] * 3)
+    goal = start.copy()
+    goal[0, :2] += 150  # the agent only: no push needed
+    goal[1, 2] += 25  # the block 25 px on
+    goal[2, 4] += np.radians(25)  # the block turned 25 degrees
+    masks = registry.goal_subsets("pusht", start, goal)
+    assert masks["block_must_move"].tolist() == [False, True, True]
+    assert registry.goal_subsets("tworoom", start[:, :2], goal[:, :2]) == {}
+
+
+def test_an_eval_table_reports_the_subset_and_the_host():
+    from qantara.eval.evaluate import markdown_table
+
+    row = {
+        "success_rate": 50.0,
+        "success_rate_unsolved_start": 40.0,
+        "success_rate_std": 1.0,
+        "episodes": 10,
+        "started_solved": 2,
+        "latency_ms_per_step": 1.0,
+        "throughput_ms_per_step": 1.0,
+        "success_rate_block_must_move": 30.0,
+        "episodes_block_must_move": 6,
+        "predictor_precision": "float32",
+    }
+    md = markdown_table({"paradigms": {"cem": row}, "provenance": {"cpu": "Some CPU"}})
+    assert "cem: SR on episodes where block must move (6 episodes): 30.0" in md
+    assert "Host: Some CPU; predictor precision: cem float32" in md

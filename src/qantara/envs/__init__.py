@@ -76,6 +76,14 @@ def spec(name: str) -> EnvSpec:
     return _REGISTRY[name]
 
 
+def goal_subsets(name: str, start_states, goal_states) -> dict:
+    """Named boolean masks over evaluation episodes that a table reports apart (Push-T:
+    the goals that need the block moved), from the env module's `goal_subsets` if any."""
+    module = importlib.import_module(spec(name).module)
+    fn = getattr(module, "goal_subsets", None)
+    return {} if fn is None else fn(start_states, goal_states)
+
+
 def make(name: str, **kwargs) -> gym.Env:
     """Build the environment registered under `name`."""
     return spec(name).make(**kwargs)

@@ -271,6 +271,15 @@ class PushTEnv(gym.Env):
         return step_info(self.is_success(), self.get_state())
 
 
+def goal_subsets(start_states, goal_states) -> dict:
+    """Episodes whose goal needs the block moved (>= 20 px or >= 20 degrees from the
+    start): the Push-T goals that ask for a push, not just an agent move."""
+    start, goal = np.asarray(start_states), np.asarray(goal_states)
+    move = np.linalg.norm(goal[:, 2:4] - start[:, 2:4], axis=1)
+    turn = np.degrees(np.abs(wrap_angle(goal[:, 4] - start[:, 4])))
+    return {"block_must_move": (move >= 20.0) | (turn >= 20.0)}
+
+
 # -- collectors -------------------------------------------------------------------
 def _block_cog(env: PushTEnv) -> np.ndarray:
     return np.asarray(env.block.local_to_world(env.block.center_of_gravity))

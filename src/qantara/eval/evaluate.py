@@ -54,6 +54,7 @@ def evaluate(
     for name in paradigms:
         t_start = time.perf_counter()
         per_seed, per_seed_unsolved, started, ms, records = [], [], [], [], []
+        subsets: dict[str, list] = {}  # subset name -> per seed (rate, episodes)
         latency = {}
         for seed in seeds:
             data = load_eval_data(data_path, starts_seed=seed, episodes=episodes)
@@ -86,6 +87,10 @@ def evaluate(
                 100.0 * r["success"][unsolved].mean() if unsolved.any() else None
             )
             started.append(int(r["started_solved"].sum()))
+            masks = envs.goal_subsets(env, data["start_state"], data["goal_state"])
+            for key, mask in masks.items():
+                rate = 100.0 * r["success"][mask].mean() if mask.any() else None
+                subsets.setdefault(key, []).append((rate, int(mask.sum())))
             ms.append(r["ms_per_step"])
             records += episode_records(seed, data["starts"], r)
             out["episodes_skipped_short"] = data["starts"].skipped_episodes
@@ -107,6 +112,15 @@ def evaluate(
             "success_rate_unsolved_start_per_seed": per_seed_unsolved,
             "episodes": episodes * len(seeds),
             "started_solved": int(sum(started)),
+            **{
+                f"success_rate_{key}": (
+                    float(np.mean([x for x, _ in v if x is not None]))
+                    if any(x is not None for x, _ in v)
+                    else None
+                )
+                for key, v in subsets.items()
+            },
+            **{f"episodes_{key}": int(sum(n for _, n in v)) for key, v in subsets.items()},
             "latency_ms_per_step": latency.get("latency_ms_per_step"),
             **{k: v for k, v in latency.items() if k != "latency_ms_per_step"},
             "throughput_ms_per_step": float(np.mean(ms)),
@@ -209,6 +223,20 @@ def markdown_table(result: dict) -> str:
             f"{r['success_rate_std']:.1f} | {r['episodes']} | {r['started_solved']} | "
             f"{ms(r['latency_ms_per_step'])} | {ms(r['throughput_ms_per_step'])} |"
         )
+    for name, r in result["paradigms"].items():
+        for key in sorted(k[len("success_rate_") :] for k in r if k.startswith("success_rate_")):
+            if key in ("std", "per_seed", "unsolved_start", "unsolved_start_per_seed"):
+                continue
+            lines.append(
+                f"\n{name}: SR on episodes where {key.replace('_', ' ')} "
+                f"({r.get('episodes_' + key, '-')} episodes): {pct(r['success_rate_' + key])}"
+            )
+    precisions = {n: r.get("predictor_precision", "-") for n, r in result["paradigms"].items()}
+    cpu = (result.get("provenance") or {}).get("cpu", "this machine")
+    lines.append(
+        f"\nHost: {cpu}; predictor precision: "
+        + ", ".join(f"{n} {p}" for n, p in precisions.items())
+    )
     if "latency_ratio_cem_over_bc" in result:
         lines.append(
             f"\nLatency ratio CEM / BC per env step (batch 1): "
@@ -221,5 +249,5 @@ def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     result = {**result, "provenance": provenance(result.get("command"))}
-    atomic.write_json(path, result)
+    atomic.write_json(path, result)  # the table below names the host from this provenance
     atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")
