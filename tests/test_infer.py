@@ -609,3 +609,33 @@ def test_a_machine_that_cannot_compile_gets_an_error_naming_plan_compile():
     z, a = torch.randn(R, 2, D), torch.randn(R, 2, A)
     with torch.no_grad(), pytest.raises(ConfigError, match="plan.compile.*no C\\+\\+ compiler"):
         pred.full(a, z, torch.ones(1, 2), torch.ones(1, 2), z_prev=z)
+
+
+def test_bridge_off_cem_shares_one_source_draw_across_an_episodes_candidates():
+    """Common random numbers, as the release: every candidate of an episode (and every
+    iteration) rolls out from the same Gaussian state source; episodes differ."""
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    cfg.objective.bridge, cfg.predictor.residual_head = False, False
+    cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 8, 2, 2
+    model = randomise_zero_init(WorldModel(cfg.validate())).eval()
+    E, D, A = 2, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    N, H = cfg.plan.candidates, cfg.plan.horizon
+    seen = []
+    p = PARADIGMS["cem"](model, cfg.plan, cached=False)
+    real = p.terminal
+
+    def recording(z, a, actions, cache, xi, source):
+        seen.append(source.clone())  # (H, E * N, D), episode-major rows
+        return real(z, a, actions, cache, xi, source)
+
+    p.terminal = recording
+    z, goal = torch.randn(E, 1, D), torch.randn(E, D)
+    with torch.no_grad():
+        p.tokens(z, z.new_zeros(E, 0, A), goal, torch.Generator().manual_seed(1))
+    assert len(seen) == cfg.plan.iterations
+    for src in seen:
+        per_episode = src.view(H, E, N, D)
+        assert torch.equal(per_episode, per_episode[:, :, :1].expand_as(per_episode))
+        assert not torch.allclose(per_episode[:, 0, 0], per_episode[:, 1, 0])
+        torch.testing.assert_close(src, seen[0])  # the same draw in every iteration

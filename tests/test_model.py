@@ -297,3 +297,34 @@ def test_plan_defaults_come_from_the_env_table_unless_set():
     for env in ("tworoom", "cube", "reacher", None):
         assert PlanConfig().resolved(env).iterations == 10
     assert PlanConfig(iterations=7).resolved("pusht").iterations == 7
+
+
+def test_dropout_sits_after_the_output_projection_and_both_mlp_linears(monkeypatch):
+    """The release's placement: attention probabilities are never dropped; the attention
+    output (after its projection) and each MLP Linear's output are."""
+    import torch.nn.functional as F
+
+    cfg = tiny_config()
+    cfg.predictor.dropout = 0.5
+    pred = randomise_zero_init(WorldModel(cfg).predictor).train()
+    seen = []
+    real = F.dropout
+
+    def recording(x, p=0.5, training=True, inplace=False):
+        seen.append((x.shape[-1], p))
+        return real(x, p, training, inplace)
+
+    monkeypatch.setattr(F, "dropout", recording)
+    sdpa = F.scaled_dot_product_attention
+    monkeypatch.setattr(
+        F,
+        "scaled_dot_product_attention",
+        lambda *a, dropout_p=0.0, **k: (
+            sdpa(*a, **k) if dropout_p == 0.0 else pytest.fail("dropout on attention probabilities")
+        ),
+    )
+    a, z, ta, tz, z_prev = _inputs(cfg)
+    pred(a, z, ta, tz, z_prev=z_prev)
+    W, H = cfg.predictor.width, cfg.predictor.mlp_dim
+    per_block = [(W, 0.5), (H, 0.5), (W, 0.5)]  # attention output, after GELU, second Linear
+    assert seen == per_block * cfg.predictor.depth

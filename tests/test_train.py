@@ -376,3 +376,22 @@ def test_export_stores_named_modules_in_float16_and_loads_them_back(tmp_path, ca
     (tmp_path / "notackpt").mkdir()
     with pytest.raises(checkpoint.CheckpointError, match="not a checkpoint folder"):
         checkpoint.export(tmp_path / "run", tmp_path / "notackpt")
+
+
+def test_a_mode_set_without_forward_still_trains_the_decoder(tworoom_file):
+    """{video, inverse} has no forward replica: the decoder learns from the first mode's
+    predictions (as the release), so every parameter gets a gradient (DDP needs one)."""
+    from qantara.model.world_model import WorldModel
+
+    cfg = tiny_config()
+    cfg.objective.modes = ("video", "inverse")
+    ds = ClipDataset(tworoom_file)
+    torch.manual_seed(0)
+    model = WorldModel(cfg)
+    B = cfg.train.batch_size
+    batch = ds.batch(loop.batch_indices(0, B, len(ds), 0))
+    terms = compute_losses(model, batch, cfg, step_generator(0, 0), B, 0, 1)
+    assert "decoder" in terms
+    terms["loss"].backward()
+    for name, p in model.decoder.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name

@@ -115,12 +115,16 @@ class CEMPlanning(Paradigm):
         on_cpu = z.device.type == "cpu"
         rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows
         per_call = max(1, rows_per_call // N)  # episodes per predictor call
-        xi_all = src_all = None  # this iteration's rollout noise, drawn with its candidates
+        xi_all = None  # this iteration's rollout noise, drawn with its candidates
+        # bridge off: one Gaussian state-source draw per episode, shared by its candidates
+        # and iterations (common random numbers, as the release): a draw per candidate
+        # lets source noise, not the actions, decide the ranking
+        shared = self.state_source_noise(g, E_all, rows, 1, H, D, like=z)
+        src_all = None if shared is None else shared.expand(-1, N, -1, -1)
 
-        def sample(_shape, generator):  # per iteration: xi, (sources), then the candidates
-            nonlocal xi_all, src_all
+        def sample(_shape, generator):  # per iteration: xi, then the candidates
+            nonlocal xi_all
             xi_all = self.noise(generator, E_all, rows, N, H, max(K - 1, 0), D).to(z)
-            src_all = self.state_source_noise(generator, E_all, rows, N, H, D, like=z)
             return self.noise(generator, E_all, rows, N, H, A)
 
         def cost(cand):  # (E, N, H, A) -> (E, N)

@@ -30,7 +30,7 @@ class PredictorConfig:
     head_dim: int = 64  # size of each attention head
     mlp_dim: int = 2048  # MLP hidden size
     head_hidden: int = 2048  # state-head MLP hidden size
-    dropout: float = 0.0  # dropout in attention and MLP, in [0, 1)
+    dropout: float = 0.0  # after the attention's output projection and both MLP Linears, [0, 1)
     split_attention: bool = True  # two key-modality passes, four output projections
     residual_head: bool = True  # x_hat = z_t + head(h), zero-initialised (identity at init)
 
@@ -53,7 +53,6 @@ class Attention(nn.Module):
         self.q_norm = nn.RMSNorm(cfg.head_dim, eps=1e-6)
         self.k_norm = nn.RMSNorm(cfg.head_dim, eps=1e-6)
         self.split = cfg.split_attention
-        self.dropout = cfg.dropout
         if self.split:
             # out_<query modality><key modality>
             self.out_zz = nn.Linear(inner, cfg.width)
@@ -133,8 +132,7 @@ class Attention(nn.Module):
 
     def _fused_attention(self, q, k, v, bias):
         """The library kernel and its backward, one pass per key modality."""
-        p = self.dropout if self.training else 0.0
-        outs = [F.scaled_dot_product_attention(q, k, v, attn_mask=m, dropout_p=p) for m in bias]
+        outs = [F.scaled_dot_product_attention(q, k, v, attn_mask=m) for m in bias]
         return torch.stack(outs, 2).flatten(2, 3)  # (B, h, S*N, dh)
 
     def _small_attention(self, q, k, v, prefix, bias):
@@ -150,8 +148,7 @@ class Attention(nn.Module):
         # softmax by hand: the library kernel is several times slower on rows this short
         e = (s - s.amax(-1, keepdim=True)).exp()
         p = e / e.sum(-1, keepdim=True)
-        p = F.dropout(p, self.dropout, self.training).flatten(2, 3)  # (B, h, S*N, Nk)
-        return p @ v
+        return p.flatten(2, 3) @ v  # (B, h, S*N, Nk) @ (B, h, Nk, dh)
 
     def fused_out(self):
         """(2, S*inner, W) weights and (2, 1, W) biases, action queries first.
@@ -198,7 +195,9 @@ class Block(nn.Module):
             nn.GELU(),
             nn.Dropout(cfg.dropout),
             nn.Linear(cfg.mlp_dim, cfg.width),
+            nn.Dropout(cfg.dropout),
         )
+        self.dropout = cfg.dropout  # the release's placement: see PredictorConfig.dropout
         self.ada = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, 6 * cfg.width))
         nn.init.zeros_(self.ada[1].weight)  # AdaLN-zero: every block starts as the identity
         nn.init.zeros_(self.ada[1].bias)
@@ -208,6 +207,7 @@ class Block(nn.Module):
         only that token's output (B, 1, W) is computed (`Attention.forward`)."""
         sh1, sc1, g1, sh2, sc2, g2 = mod
         a, kv = self.attn(torch.addcmul(sh1, rms_norm(x), sc1), rope, prefix, masks, kernel, query)
+        a = F.dropout(a, self.dropout, self.training)
         if query is not None:
             one = slice(query, query + 1)
             x, g1, sh2, sc2, g2 = (t[:, one] for t in (x, g1, sh2, sc2, g2))

@@ -79,10 +79,11 @@ def predictor_loss(
     err_a = (v_a.float() - flow_velocity_target(ar, eps_a).float()).pow(2).mean(-1)
     loss_z = (err_z * (tau_z < 1)).sum() / count_z.to(dev)
     loss_a = (err_a * (tau_a < 1)).sum() / count_a.to(dev)
-    fwd = None
-    if "forward" in cfg.modes:
-        m = cfg.modes.index("forward")
-        fwd = z_hat[m * B : (m + 1) * B]
+    # the decoder learns from the forward replica's predictions; a mode set without
+    # `forward` gives it the first mode's, as the release does, so that no parameter is
+    # left without a gradient (DDP requires one for every parameter)
+    m = cfg.modes.index("forward") if "forward" in cfg.modes else 0
+    fwd = z_hat[m * B : (m + 1) * B]
     return {"loss_z": loss_z, "loss_a": loss_a, "forward_z_hat": fwd}
 
 
