@@ -106,3 +106,27 @@ def test_forward_only_has_no_action_loss_inverse_only_no_state_loss():
     assert out["loss_a"].item() == 0.0 and out["loss_z"].item() > 0
     out = predictor_loss(oracle, z, act, ObjectiveConfig(modes=("inverse",)), g())
     assert out["loss_z"].item() == 0.0 and out["loss_a"].item() > 0
+
+
+def test_matched_compute_cycles_a_small_mode_set_over_five_replicas():
+    """The ablations' rule: compute per step fixed at 5 replicas, replica r training
+    modes[r % len(modes)]."""
+    cfg = ObjectiveConfig(modes=("forward", "policy"), replicas=5)
+    assert cfg.replica_modes() == ("forward", "policy", "forward", "policy", "forward")
+    assert ObjectiveConfig(modes=("uniform",), replicas=5).replica_modes() == ("uniform",) * 5
+    assert ObjectiveConfig().replica_modes() == ObjectiveConfig().modes  # the default: one each
+    B, T, D, A = 4, 3, 4, 6
+    z, act = torch.randn(B, T + 1, D), torch.randn(B, T, A)
+    oracle = Oracle()
+    oracle.z_true = torch.randn(5 * B, T + 1, D)
+    oracle.v_true = torch.randn(5 * B, T + 1, A)
+    seen = []
+    real_full = oracle.full
+
+    def spy(a, *args, **kw):
+        seen.append(a.shape[0])
+        return real_full(a, *args, **kw)
+
+    oracle.full = spy
+    predictor_loss(oracle, z, act, cfg, g())
+    assert seen == [5 * B]  # the predictor batch of the 5-mode recipe

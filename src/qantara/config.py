@@ -35,6 +35,15 @@ class ObjectiveConfig:
     w_sigreg: float = 0.09  # weight of SIGReg against collapse
     sigreg_projections: int = 1024  # random directions of the SIGReg statistic
     w_decoder: float = 0.0  # >0 trains the visualisation decoder on detached predictions
+    # replicas of each clip in the predictor batch; 0: one per mode. The paper's ablations
+    # hold compute per step fixed at 5: replica r then trains modes[r % len(modes)], so
+    # {forward, policy} runs as forward, policy, forward, policy, forward
+    replicas: int = 0
+
+    def replica_modes(self) -> tuple[str, ...]:
+        """The mode of each replica of the batch, in order (see `replicas`)."""
+        n = self.replicas or len(self.modes)
+        return tuple(self.modes[r % len(self.modes)] for r in range(n))
 
 
 WEIGHTS = ("w_state", "w_action", "w_sigreg", "w_decoder")
@@ -153,6 +162,10 @@ class Config:
             raise ConfigError(
                 f"objective.modes must be a non-empty subset of {sorted(EDGES)}, "
                 f"got {self.objective.modes}"
+            )
+        if self.objective.replicas < 0:
+            raise ConfigError(
+                f"objective.replicas must be >= 0 (0: one per mode), got {self.objective.replicas}"
             )
         if self.objective.chain not in ("cumprod", "independent"):
             raise ConfigError(

@@ -41,7 +41,8 @@ def predictor_loss(
     world: int = 1,
     kernel: str = "explicit",
 ) -> dict[str, torch.Tensor]:
-    """z: (B, T+1, D) clean latents; actions: (B, T, A). Replicates the batch once per mode.
+    """z: (B, T+1, D) clean latents; actions: (B, T, A). Replicates the batch once per
+    replica (`ObjectiveConfig.replicas`: one per mode by default).
 
     Taus and noises are drawn for the whole global batch (rows row_offset ..
     row_offset+B are this process's), and the masked means divide by global
@@ -50,10 +51,11 @@ def predictor_loss(
     """
     B, T1, D = z.shape
     T = T1 - 1
-    M = len(cfg.modes)
+    modes = cfg.replica_modes()  # one per replica of the batch (matched compute: replicas)
+    M = len(modes)
     GB = global_batch or B
     dev = z.device
-    tau_a, tau_z = sample_taus(cfg.modes, GB, T, g, cfg.chain == "cumprod")
+    tau_a, tau_z = sample_taus(modes, GB, T, g, cfg.chain == "cumprod")
     eps_z = torch.randn(M * GB, T, D, generator=g)
     eps_a = torch.randn(M * GB, T, actions.shape[-1], generator=g)
     count_z = (tau_z < 1).sum().clamp_min(1) / world
@@ -82,7 +84,7 @@ def predictor_loss(
     # the decoder learns from the forward replica's predictions; a mode set without
     # `forward` gives it the first mode's, as the release does, so that no parameter is
     # left without a gradient (DDP requires one for every parameter)
-    m = cfg.modes.index("forward") if "forward" in cfg.modes else 0
+    m = modes.index("forward") if "forward" in modes else 0
     fwd = z_hat[m * B : (m + 1) * B]
     return {"loss_z": loss_z, "loss_a": loss_a, "forward_z_hat": fwd}
 
