@@ -1,5 +1,6 @@
 """The sweep runner: recipes x envs x seeds, each cell through suite_run.sh, resumable."""
 
+import json
 import subprocess
 import sys
 
@@ -72,3 +73,26 @@ def test_the_shipped_sweep_file_names_the_issues_cells():
     todo = sweep.cells(doc)
     assert len(todo) == 8 * 3 + 2 * 2 * 3  # Push-T: 8 recipes; Cube and Reacher: 2
     assert all("--objective.replicas" in doc["recipes"][r] for r, _, _ in todo)
+
+
+def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import ablation_table
+
+    results = tmp_path / "abl"
+    (results / "suite").mkdir(parents=True)
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for seed, rate in ((11, 10.0), (22, 50.0)):
+        cell = {"paradigms": {"cem": {"success_rate": rate}, "bc": {"success_rate": 5.0}}}
+        (results / "suite" / f"pusht-drop-policy-cpu-s{seed}.json").write_text(json.dumps(cell))
+        ref = {"paradigms": {"cem": {"success_rate": 80.0}}}
+        (suite / f"pusht-cpu-s{seed}.json").write_text(json.dumps(ref))
+    (suite / "pusht-lewm-cpu-s11.json").write_text(json.dumps({"paradigms": {"cem": {}}}))
+    doc = {"results": str(results), "recipes": {"drop-policy": []}}
+    rows = ablation_table.table(doc, suite)
+    assert rows["reference"][0] == {"mean": 80.0, "std": 0.0, "seeds": 2}  # LeWM's cell left out
+    assert rows["drop-policy"][0] == {"mean": 30.0, "std": 20.0, "seeds": 2}
+    assert rows["drop-policy"][1] is None  # Cube not run
+    md = ablation_table.markdown(rows)
+    assert "30.0 +- 20.0+ (2) / paper 27.2 +- 32.5" in md  # a collapse mark, as the paper's
