@@ -146,6 +146,23 @@ def test_inspect_prints_columns(tworoom_file, capsys):
     assert "episodes: 40" in out and "pixels" in out and "uint8" in out
 
 
+def test_inspect_reports_a_file_training_would_refuse(tworoom_file, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "bad.h5"
+    shutil.copy(tworoom_file, bad)
+    with h5py.File(bad, "r+") as f:
+        ep_len = f["ep_len"][()]
+        ep_len[0] += 1  # ep_len now sums to one row more than the columns hold
+        f["ep_len"][...] = ep_len
+    assert cli(["inspect", str(bad)]) == 2
+    run = capsys.readouterr()
+    assert "episodes: 40" in run.out  # the summary is still shown
+    assert "not a usable dataset" in run.err and "ep_len sums to" in run.err
+    assert cli(["inspect", str(tworoom_file)]) == 0
+    assert "layout: ok" in capsys.readouterr().out
+
+
 def test_inspect_missing_file_is_a_clear_error(capsys):
     assert cli(["inspect", "/nope.h5"]) == 2
     assert "no such file" in capsys.readouterr().err

@@ -395,3 +395,21 @@ def test_a_mode_set_without_forward_still_trains_the_decoder(tworoom_file):
     terms["loss"].backward()
     for name, p in model.decoder.named_parameters():
         assert p.grad is not None and p.grad.abs().sum() > 0, name
+
+
+def test_resume_with_more_steps_extends_a_finished_run(tworoom_file, tmp_path, capsys):
+    cfg = tiny_config()
+    cfg.train.steps = 4
+    train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    longer = tiny_config()
+    longer.train.steps = 6
+    summary = train(tworoom_file, longer, tmp_path / "run", progress=False, resume=True)
+    assert summary["steps"] == 6 and "extending" in capsys.readouterr().err
+    assert checkpoint.load(tmp_path / "run")[1].train.steps == 6
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        steps = [int(r["step"]) for r in csv.DictReader(f)]
+    assert steps == sorted(set(steps)) and steps[-1] == 6  # rows 5 and 6 appended once
+    other = tiny_config()
+    other.train.steps, other.objective.gamma = 8, 0.5  # length and more: still refused
+    with pytest.raises(loop.ResumeConfigMismatch, match="objective.gamma"):
+        train(tworoom_file, other, tmp_path / "run", progress=False, resume=True)

@@ -50,9 +50,20 @@ def cmd_collect(args) -> int:
 
 
 def cmd_inspect(args) -> int:
+    """The file's summary, then the layout check training runs: a file training would
+    refuse is reported as such (exit 2), not shown as if it were fine."""
     from .data import describe
+    from .data.hdf5 import open_dataset, validate
+    from .errors import DatasetError
 
     print(describe(args.path))
+    try:
+        with open_dataset(args.path) as f:
+            validate(args.path, f)
+    except DatasetError as e:
+        print(f"qantara inspect: not a usable dataset: {e}", file=sys.stderr)
+        return 2
+    print("  layout: ok (the checks `qantara train` runs)")
     return 0
 
 

@@ -30,6 +30,9 @@ from .batches import BatchPlan, Prefetcher, batch_indices  # noqa: F401  (batch_
 from .objective import compute_losses, training_autocast
 from .optim import lr_at, make_optimizer
 
+# what a resume may change without --allow-config-change: the run's length
+EXTENDABLE = {"train.steps", "train.epochs"}
+
 
 def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: bool) -> Config:
     """The checkpoint's config is the run's config; a differing value is an error naming the key
@@ -41,6 +44,16 @@ def _check_resume_config(saved: dict, cfg: Config, out_dir: Path, allow_change: 
         return Config.from_json(saved)
     if allow_change:
         return cfg
+    if {k for k, _, _ in diff} <= EXTENDABLE:  # a longer (or shorter) run, nothing else
+        run = Config.from_json(saved)
+        run.train.steps, run.train.epochs = cfg.train.steps, cfg.train.epochs
+        changes = ", ".join(f"{k} {a} -> {b}" for k, a, b in diff)
+        print(
+            f"--resume: extending {out_dir} ({changes}): the warm-up and cosine schedule "
+            "now run over the new length, from the step reached",
+            file=sys.stderr,
+        )
+        return run
     listed = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, a, b in diff[:8])
     raise ResumeConfigMismatch(
         f"--resume: {out_dir} was trained with another config ({listed}); resume with the "
