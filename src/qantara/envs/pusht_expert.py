@@ -9,7 +9,9 @@ steps it simulates a set of candidate pushes (a contact point on an outer face
 of the T, a direction near the inward normal, a length) from the current state
 and keeps the one that removes the most error per env step, the walk to it
 counted three times over (so pushes near the agent win). It then walks around
-the block to the contact point (at 0.45, 1.5x the pushing pace) and pushes.
+the block to the contact point (at 0.45, 1.5x the pushing pace), hugging the T's
+outline 7 px off (so the walk brushes it, as a hand sliding round it does; a T
+moved more than 8 px or 8 degrees on the way is planned for again), and pushes.
 After a push it keeps contact while it can: short pushes from where it touches
 the T are simulated and the best is taken while it removes >= 0.2 px of error
 an env step. Pushes keep the human demos' pace (at most 0.3, in units of
@@ -48,6 +50,8 @@ class FixedGoalExpert:
         follow_steps: int = 5,
         follow_gain: float = 0.2,
         travel_action: float = 0.45,
+        hug: float | None = 7.0,
+        replan_moved: float | None = 8.0,
     ):
         self.env, self.rng, self.goal = env, rng, np.asarray(goal, np.float64)
         self.candidates, self.max_action, self.noise = candidates, max_action, noise
@@ -59,6 +63,9 @@ class FixedGoalExpert:
         # are simulated and the best continues while it removes `follow_gain` px of error
         # an env step (human demonstrators stay on the block; walking round it is rarer)
         self.travel_action = travel_action  # the walk between pushes (in units of 100 px)
+        self.hug = hug  # None: walk round on a circle; else this far off the T's outline
+        self.replan_moved = replan_moved  # px or deg the T may move on the walk, else replan
+        self.planned_pose = None
         self.keep_contact, self.follow_steps, self.follow_gain = (
             keep_contact,
             follow_steps,
@@ -145,6 +152,7 @@ class FixedGoalExpert:
         self.route = [] if here else self._detour(state, start) + [start]
         self.pushes = list(actions)
         self.settle = not here  # the simulated push started at rest
+        self.planned_pose = state[2:5].copy()  # the block the push was simulated on
 
     def follow(self) -> list[np.ndarray] | None:
         """The best short push from the agent's current contact with the T, or None when
@@ -192,10 +200,20 @@ class FixedGoalExpert:
         a1 = np.arctan2(*(start - centre)[::-1])
         sweep = wrap_angle(a1 - a0)
         n = int(np.ceil(abs(sweep) / (np.pi / 6))) + 1
-        ring = [
-            centre + radius * np.array([np.cos(a), np.sin(a)])
-            for a in a0 + np.linspace(0, sweep, n)
-        ]
+        ring = []
+        for a in a0 + np.linspace(0, sweep, n):
+            far = centre + radius * np.array([np.cos(a), np.sin(a)])
+            if self.hug is not None:  # where this ray leaves the T grown by the agent + hug
+                grown = Polygon(tee_outline(*state[2:5])).buffer(AGENT_RADIUS + self.hug)
+                cut = LineString([centre, far]).intersection(grown.exterior)
+                pts = (
+                    np.asarray(getattr(cut, "geoms", [cut])[-1].coords)
+                    if not cut.is_empty
+                    else None
+                )
+                if pts is not None and len(pts):
+                    far = pts[np.argmax(np.linalg.norm(pts - centre, axis=1))]
+            ring.append(far)
         return [np.clip(p, AGENT_RADIUS + 8, 512 - AGENT_RADIUS - 8) for p in ring]
 
     # -- acting ---------------------------------------------------------------
@@ -211,6 +229,13 @@ class FixedGoalExpert:
         self.age += 1
         if self.route and self.age > 12:  # blocked on the way (the block is in it): replan
             self.route, self.pushes = [], []
+        if self.route and self.replan_moved is not None:
+            # brushing past the T moved it: the simulated push no longer fits, choose again
+            pose = env.get_state()[2:5]
+            shift = np.linalg.norm(pose[:2] - self.planned_pose[:2])
+            turn = abs(wrap_angle(pose[2] - self.planned_pose[2]))
+            if shift > self.replan_moved or np.degrees(turn) > self.replan_moved:
+                self.route, self.pushes = [], []
         if not self.route and not self.pushes:
             followed = self.follow() if self.keep_contact else None
             if followed:
