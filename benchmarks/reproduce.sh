@@ -18,7 +18,7 @@ C=${CHECKPOINTS:-checkpoints}
 if [ "${QUICK:-0}" = 1 ]; then
   TRAIN_EPISODES=60 EVAL_EPISODES=40 STEPS=10 EPISODES=2 SEEDS=1 LATENCY=1
   REPEATS=1 LOCKSTEP=2 ROWS="300" ROW_EPISODES=5 KILLS="--kills 2 --tiny --steps 30 --ckpt-every 5"
-  CASES=50 COLLECT=(4 3 3 2 2 1) CUBE_RENDER="--episodes 1 --steps 5"
+  CASES=50 COLLECT=(4 3 3 2 2 1 1) CUBE_RENDER="--episodes 1 --steps 5"
   DEMO="--episodes 40 --steps 10 --eval-episodes 2" CURVE_AT="" CURVE_LATE="" VAL_EPISODES=10
   CURVE_SIZES="20 40"
   README_TABLE=()  # toy numbers stay out of the README
@@ -26,7 +26,7 @@ else
   TRAIN_EPISODES=1000 EVAL_EPISODES=300 STEPS=5000 EPISODES=50 SEEDS=3 LATENCY=5
   REPEATS=5 LOCKSTEP=10 ROWS="3000 15000" ROW_EPISODES=50
   KILLS="--kills 10 --steps 150 --ckpt-every 10"
-  CASES=800 COLLECT=(200 50 100 40 40 4) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
+  CASES=800 COLLECT=(200 50 100 40 40 10 10) CUBE_RENDER="--episodes 2" DEMO="" VAL_EPISODES=100
   README_TABLE=(--readme README.md)
   CURVE_AT="1000 3000 5000" CURVE_LATE="3000 4000 5000" CURVE_SIZES="250 500"
 fi
@@ -196,6 +196,8 @@ $P benchmarks/collect.py reacher --episodes ${COLLECT[3]} --out "$R/collect-reac
 $P benchmarks/collect.py reacher --episodes ${COLLECT[4]} --policy random \
   --out "$R/collect-reacher-random.json"
 $P benchmarks/collect.py cube --episodes ${COLLECT[5]} --render-every 5 --out "$R/collect-cube.json"
+$P benchmarks/collect.py cube --episodes ${COLLECT[6]} --render-every 5 --policy plan \
+  --out "$R/collect-cube-plan.json"
 $P benchmarks/cube_render.py $CUBE_RENDER --out "$R/cube-render.json"
 
 # make demo, timed end to end (copied into results/)
