@@ -413,3 +413,15 @@ def test_resume_with_more_steps_extends_a_finished_run(tworoom_file, tmp_path, c
     other.train.steps, other.objective.gamma = 8, 0.5  # length and more: still refused
     with pytest.raises(loop.ResumeConfigMismatch, match="objective.gamma"):
         train(tworoom_file, other, tmp_path / "run", progress=False, resume=True)
+
+
+def test_an_exported_checkpoint_names_the_commit_and_machine_that_trained_it(
+    tworoom_file, tmp_path
+):
+    cfg = tiny_config()
+    cfg.train.steps = 2
+    train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    out = checkpoint.export(tmp_path / "run", tmp_path / "shipped")
+    meta = json.loads((out / "config.json").read_text())["meta"]
+    prov = meta["provenance"]
+    assert prov["cpu"] and "torch" in prov["packages"] and "git_commit" in prov

@@ -180,8 +180,10 @@ def train(
     local_b = tc.batch_size // world
     metrics_path = out_dir / "metrics.csv"
     writer = tb = None
+    run_provenance = None  # the commit, packages and machine of this (part of the) run
     if rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
+        run_provenance = provenance()
         # the resolved config, as this run (or this resumed part of it) trains under it
         atomic.write_json(
             out_dir / "run_config.json",
@@ -189,7 +191,7 @@ def train(
                 "config": cfg.to_json(),
                 "data": str(data_path),
                 "start_step": start,
-                "provenance": provenance(),
+                "provenance": run_provenance,
             },
             indent=1,
         )
@@ -291,6 +293,8 @@ def train(
                         "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
                         "skipped_episodes": ds.skipped_episodes,
                         "train_seconds": prior_seconds + time.perf_counter() - t0,
+                        # kept by `qantara export`: a shipped checkpoint names its training
+                        "provenance": run_provenance,
                     },
                 )
     finally:
