@@ -226,11 +226,6 @@ def _theirs_step(name: str, theirs, action: np.ndarray) -> bool:
     return bool(out[2])
 
 
-def _frame(name: str, theirs) -> np.ndarray:
-    img = theirs.render()
-    return np.asarray(img)
-
-
 def run(
     name: str,
     sequences: int = 20,
@@ -283,12 +278,12 @@ def run(
             if ours_success or theirs_success:
                 break  # the episode is over (dm_control would reset the benchmark's Reacher)
         if frames_every and i % frames_every == 0:
-            mine, reference = {}, _frame(name, theirs)
+            reference = np.asarray(theirs.render())
             for size in frame_sizes:
                 ours.image_size = size
-                mine[size] = np.asarray(ours.render(), np.int16)
+                mine = np.asarray(ours.render(), np.int16)
                 ref = pipeline_resize(reference, size).astype(np.int16)
-                seq.frame_diff[size] = float(np.abs(mine[size] - ref).mean())
+                seq.frame_diff[size] = float(np.abs(mine - ref).mean())
             ours.image_size = CANVAS
         out.append(seq)
     return out

@@ -178,8 +178,7 @@ class PushTEnv(gym.Env):
         s = self.get_state()
         if self.task == "pusht-fixed":
             return coverage(s[2:5]) > COVERAGE_TOL
-        pos_err = np.linalg.norm(s[:4] - self.goal[:4])
-        return bool(pos_err < POS_TOL and abs(wrap_angle(s[4] - self.goal[4])) < ANGLE_TOL)
+        return self._solved(s)
 
     # -- gymnasium API ----------------------------------------------------
     def sample_state(self, rng: np.random.Generator) -> np.ndarray:
@@ -231,6 +230,7 @@ class PushTEnv(gym.Env):
         return self._obs(), self._info()
 
     def _solved(self, state) -> bool:
+        """The `pusht` task's test of `state` against the goal (agent + block xy, angle)."""
         pos_err = np.linalg.norm(np.asarray(state[:4]) - self.goal[:4])
         return bool(pos_err < POS_TOL and abs(wrap_angle(state[4] - self.goal[4])) < ANGLE_TOL)
 

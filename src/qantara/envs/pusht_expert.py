@@ -168,9 +168,9 @@ class FixedGoalExpert:
         centre = np.asarray(tee.centroid.coords[0])
         base = np.arctan2(*(centre - here)[::-1])
         best, best_gain = None, self.follow_gain * self.follow_steps
+        mag = self.max_action * float(np.clip(err_now / 30.0, 0.35, 1.0))
         for ang in base + np.linspace(-self.cone, self.cone, 9):
             direction = np.array([np.cos(ang), np.sin(ang)])
-            mag = self.max_action * float(np.clip(err_now / 30.0, 0.35, 1.0))
             actions = [direction * mag] * self.follow_steps
             after = self._simulate(state, here, actions)
             gain = err_now - keypoint_error(after[2:5], self.goal)
@@ -201,11 +201,12 @@ class FixedGoalExpert:
         sweep = wrap_angle(a1 - a0)
         n = int(np.ceil(abs(sweep) / (np.pi / 6))) + 1
         ring = []
+        if self.hug is not None:  # the T grown by the agent + hug: where each ray leaves it
+            grown = Polygon(tee_outline(*state[2:5])).buffer(AGENT_RADIUS + self.hug).exterior
         for a in a0 + np.linspace(0, sweep, n):
             far = centre + radius * np.array([np.cos(a), np.sin(a)])
-            if self.hug is not None:  # where this ray leaves the T grown by the agent + hug
-                grown = Polygon(tee_outline(*state[2:5])).buffer(AGENT_RADIUS + self.hug)
-                cut = LineString([centre, far]).intersection(grown.exterior)
+            if self.hug is not None:
+                cut = LineString([centre, far]).intersection(grown)
                 pts = (
                     np.asarray(getattr(cut, "geoms", [cut])[-1].coords)
                     if not cut.is_empty

@@ -224,12 +224,10 @@ def markdown_table(result: dict) -> str:
             f"{ms(r['latency_ms_per_step'])} | {ms(r['throughput_ms_per_step'])} |"
         )
     for name, r in result["paradigms"].items():
-        for key in sorted(k[len("success_rate_") :] for k in r if k.startswith("success_rate_")):
-            if key in ("std", "per_seed", "unsolved_start", "unsolved_start_per_seed"):
-                continue
+        for key in sorted(k[len("episodes_") :] for k in r if k.startswith("episodes_")):
             lines.append(
                 f"\n{name}: SR on episodes where {key.replace('_', ' ')} "
-                f"({r.get('episodes_' + key, '-')} episodes): {pct(r['success_rate_' + key])}"
+                f"({r['episodes_' + key]} episodes): {pct(r['success_rate_' + key])}"
             )
     precisions = {n: r.get("predictor_precision", "-") for n, r in result["paradigms"].items()}
     cpu = (result.get("provenance") or {}).get("cpu", "this machine")
