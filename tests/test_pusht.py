@@ -103,7 +103,7 @@ def test_replaying_recorded_actions_reaches_the_recorded_state(pusht_file):
     assert moved < 0.5 < np.abs(env.render().astype(int) - px).mean()
     # setting a recorded state mid-episode runs a physics step and loses the block's
     # velocity (the benchmark's rule, which its evaluation starts from too): replayed
-    # actions reach the state 25 steps later in 82% of windows here, not all
+    # actions reach the state 25 steps later in most windows here, not all
     assert replay_hit_rate(env, pusht_file) >= 0.75
 
 
