@@ -9,8 +9,8 @@ steps it simulates a set of candidate pushes (a contact point on an outer face
 of the T, a direction near the inward normal, a length) from the current state
 and keeps the one that removes the most error per env step, the walk to it
 counted three times over (so pushes near the agent win). It then walks around
-the block to the contact point (at 0.45, 1.5x the pushing pace), hugging the T's
-outline 7 px off (so the walk brushes it, as a hand sliding round it does; a T
+the block to the contact point (at 0.7, over twice the pushing pace), hugging the T's
+outline 3 px off (so the walk brushes it, as a hand sliding round it does; a T
 moved more than 8 px or 8 degrees on the way is planned for again), and pushes.
 After a push it keeps contact while it can: short pushes from where it touches
 the T are simulated and the best is taken while it removes >= 0.2 px of error
@@ -49,8 +49,8 @@ class FixedGoalExpert:
         keep_contact: bool = True,
         follow_steps: int = 5,
         follow_gain: float = 0.2,
-        travel_action: float = 0.45,
-        hug: float | None = 7.0,
+        travel_action: float = 0.7,
+        hug: float | None = 3.0,
         replan_moved: float | None = 8.0,
     ):
         self.env, self.rng, self.goal = env, rng, np.asarray(goal, np.float64)
