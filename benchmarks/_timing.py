@@ -69,7 +69,7 @@ def parse_args(ap) -> object:
 def configured(name: str):
     """The preset `name` with the benchmark's config flags applied."""
     from qantara.config import preset
-    from qantara.config_cli import parse_flags
+    from qantara.config.flags import parse_flags
 
     return parse_flags(preset(name), CONFIG_FLAGS, f"benchmark --preset {name}")
 

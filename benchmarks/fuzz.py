@@ -622,9 +622,9 @@ class Harness:
         return kind
 
     def override_case(self, data) -> None:
+        from qantara.cli.eval import plan_from_flags
         from qantara.config import preset
-        from qantara.config_cli import merged, parse_flags, read_config_file
-        from qantara.eval.cli import plan_from_flags
+        from qantara.config.flags import merged, parse_flags, read_config_file
 
         kind = data.draw(
             st.sampled_from(["junk", "unknown", "type", "range", "choice", "plan", "file"])

@@ -124,7 +124,7 @@ def main() -> None:
         x, title = "training_steps", f"{run.name}: SR against training steps"
     else:
         from qantara.config import Config, preset
-        from qantara.config_cli import parse_flags
+        from qantara.config.flags import parse_flags
         from qantara.data.collect import collect
         from qantara.train.loop import train
 

@@ -31,8 +31,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _timing import write_result  # noqa: E402
 
 from qantara import checkpoint, envs  # noqa: E402
+from qantara.config import GOAL_OFFSET  # noqa: E402
 from qantara.data.hdf5 import open_dataset  # noqa: E402
-from qantara.data.stats import GOAL_OFFSET  # noqa: E402
 from qantara.eval.protocol import load_eval_data  # noqa: E402
 from qantara.infer.policy import Policy  # noqa: E402
 from qantara.infer.rollout import rollout  # noqa: E402

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from qantara.config import Config, preset
-from qantara.config_cli import parse_flags
+from qantara.config.flags import parse_flags
 from qantara.errors import ConfigError
 from qantara.model.layout import EDGES
 from qantara.model.sigreg import random_projections, sigreg
@@ -137,7 +137,7 @@ def test_config_round_trips_and_rejects_bad_values():
 
 
 def test_a_config_file_sets_any_subset_of_keys_and_flags_win(tmp_path):
-    from qantara.config_cli import merged, read_config_file
+    from qantara.config.flags import merged, read_config_file
 
     (tmp_path / "c.yaml").write_text("objective:\n  gamma: 0.25\ntrain:\n  lr: 0.002\n")
     base = merged(preset("cpu"), read_config_file(tmp_path / "c.yaml"), "c.yaml")
@@ -178,7 +178,7 @@ def test_a_wrong_type_on_the_command_line_is_one_line_naming_the_key(tmp_path, c
 
 def test_eval_plan_flags_are_typed_and_checked(tmp_path):
     from qantara import checkpoint
-    from qantara.eval.cli import plan_from_flags
+    from qantara.cli.eval import plan_from_flags
     from qantara.normaliser import Normaliser
 
     cfg = preset("cpu").with_action_dim(2).validate()

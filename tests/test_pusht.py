@@ -137,7 +137,8 @@ def test_a_frictionless_push_slides_past_the_face():
 def test_outline_is_the_union_and_pushes_hit_outer_faces_only():
     from shapely.geometry import Point, Polygon
 
-    from qantara.envs.pusht import EdgePusher, tee_outline
+    from qantara.envs.pusht import tee_outline
+    from qantara.envs.pusht_collect import EdgePusher
 
     outline = tee_outline(300.0, 250.0, 0.7)
     assert len(outline) == 8

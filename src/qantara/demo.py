@@ -15,8 +15,8 @@ from .config import preset
 from .data.collect import collect
 from .errors import ResumeConfigMismatch
 from .eval.evaluate import evaluate, markdown_table, save_result
-from .eval.plots import plot_losses, plot_success
 from .report.page import build_report
+from .report.plots import plot_losses, plot_success
 from .train.loop import train
 
 

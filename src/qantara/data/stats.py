@@ -12,9 +12,8 @@ import os
 import numpy as np
 
 from .. import envs
+from ..config import GOAL_OFFSET
 from .hdf5 import open_dataset, validate
-
-GOAL_OFFSET = 25
 
 
 def window_starts(ep_len, ep_off, goal_offset: int = GOAL_OFFSET) -> np.ndarray:

@@ -26,6 +26,8 @@ class EnvSpec:
     episode_steps: int = 100  # default episode length of the collector
     env_kwargs: dict = field(default_factory=dict)
     policies: tuple[str, ...] = ()  # the collector's `policy` choices (first = default)
+    # the module of its `collect_episode`, where it is not the env's own
+    collector_module: str = ""
     gym_id: str = ""  # its gymnasium id (`gym.make(gym_id)` once qantara.envs is imported)
 
     def make(self, **kwargs) -> gym.Env:
@@ -44,7 +46,7 @@ class EnvSpec:
     def run_episode(self, env, rng, max_steps: int, **collector_kwargs) -> dict:
         """One collector episode: per-row arrays (pixels, action with a NaN last row, state...)."""
         self.check_collector(collector_kwargs)
-        fn = importlib.import_module(self.module).collect_episode
+        fn = importlib.import_module(self.collector_module or self.module).collect_episode
         return fn(env, rng, max_steps, **collector_kwargs)
 
 
@@ -110,6 +112,7 @@ register(
         "Push-T (DINO-WM semantics), scripted expert pushing the T to the drawn goal pose",
         episode_steps=300,
         policies=("expert", "mixed", "weak", "edges"),
+        collector_module="qantara.envs.pusht_collect",
         gym_id="qantara/PushT-v0",
     )
 )
@@ -123,6 +126,7 @@ register(
         episode_steps=300,
         env_kwargs={"task": "pusht-fixed"},
         policies=("expert", "mixed", "weak", "edges"),
+        collector_module="qantara.envs.pusht_collect",
         gym_id="qantara/PushTFixed-v0",
     )
 )

@@ -16,8 +16,9 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import envs
+from ..config import GOAL_OFFSET
 from ..data.hdf5 import MAX_IMAGE_SIDE, DatasetError, env_attribute, open_dataset, validate
-from ..data.stats import GOAL_OFFSET, window_starts
+from ..data.stats import window_starts
 from ..errors import ConfigError
 
 BUDGET = 50

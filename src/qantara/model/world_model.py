@@ -8,14 +8,18 @@ nothing about environments.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 from torch import nn
 
-from ..config import Config
 from ..errors import ConfigError
 from .baselines import GCBCPolicy, LeWMPredictor
 from .encoder import Decoder, Encoder
 from .predictor import Predictor
+
+if TYPE_CHECKING:  # the model is built from a config, and never imports the config layer
+    from ..config import Config
 
 # the inference paradigms each model serves (infer/policy.py)
 MODEL_PARADIGMS = {

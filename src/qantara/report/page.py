@@ -17,8 +17,8 @@ from pathlib import Path
 
 from .. import atomic, checkpoint
 from ..errors import DatasetError
-from ..eval.plots import plot_losses, plot_success
 from .noise_square import plot_noise_square
+from .plots import plot_losses, plot_success
 from .rollouts import decoded_rollouts, plot_rollouts
 
 STYLE = """

@@ -20,7 +20,7 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from .. import atomic, checkpoint
-from ..config import Config, config_differences
+from ..config import GOAL_OFFSET, Config, config_differences
 from ..data.clips import ClipDataset
 from ..distributed import all_ranks_agree, rank_and_world
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
@@ -134,8 +134,6 @@ def train(
         torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", rank)))
     tc = cfg.train
     # goal-conditioned BC relabels each clip with the frame 25 steps after its current one
-    from ..data.stats import GOAL_OFFSET  # (the data layer's; it imports the envs)
-
     goal_after = GOAL_OFFSET if cfg.model == "gcbc" else 0
     ds = ClipDataset(data_path, cfg.num_frames, cfg.frameskip, goal_after=goal_after)
     cfg.with_action_dim(ds.action_dim).validate()

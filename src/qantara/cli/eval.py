@@ -1,4 +1,4 @@
-"""The `eval` and `demo` subcommands (kept apart from the data-only CLI)."""
+"""The `eval` and `demo` subcommands."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ def plan_from_flags(checkpoint_path: str, flags: list[str]) -> dict:
     import dataclasses
 
     from .. import checkpoint
-    from ..config_cli import parse_flags
+    from ..config.flags import parse_flags
 
     bad = [f for f in flags if f.startswith("--") and not f.startswith("--plan.")]
     if bad:
@@ -28,7 +28,7 @@ def plan_from_flags(checkpoint_path: str, flags: list[str]) -> dict:
 def cmd_eval(args) -> int:
     import time
 
-    from .evaluate import evaluate, markdown_table, save_result
+    from ..eval.evaluate import evaluate, markdown_table, save_result
 
     t0 = time.perf_counter()
 

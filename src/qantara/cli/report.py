@@ -8,7 +8,7 @@ import sys
 
 def cmd_rollouts(args) -> int:
     from .. import checkpoint
-    from .rollouts import decoded_rollouts, plot_rollouts
+    from ..report.rollouts import decoded_rollouts, plot_rollouts
 
     model, cfg, norm, _ = checkpoint.load(args.checkpoint)
     r = decoded_rollouts(model, cfg, norm, args.data, args.episodes, args.steps, args.seed)
@@ -19,12 +19,12 @@ def cmd_rollouts(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .page import build_report
+    from ..report.page import build_report
 
     index = build_report(args.run, args.eval or [], args.out, args.data)
     print(f"wrote {index}")
     if args.screenshot:
-        from .browser import missing_images, screenshot
+        from ..report.browser import missing_images, screenshot
 
         shot = index.parent / "screenshot.png"
         seen = screenshot(index, shot)

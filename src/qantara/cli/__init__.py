@@ -8,18 +8,18 @@ import shlex
 import sys
 from pathlib import Path
 
-from .errors import ConfigError, QantaraError
+from ..errors import ConfigError, QantaraError
 
 
 def _write_json(path: str | Path, doc: dict) -> None:
-    from .atomic import write_json
-    from .provenance import provenance
+    from ..atomic import write_json
+    from ..provenance import provenance
 
     write_json(path, {**doc, "provenance": provenance(doc.get("command"))})
 
 
 def cmd_collect(args) -> int:
-    from .data.collect import collect
+    from ..data.collect import collect
 
     kw = {"render_every": args.render_every} if args.render_every else {}
     if args.policy:
@@ -52,9 +52,9 @@ def cmd_collect(args) -> int:
 def cmd_inspect(args) -> int:
     """The file's summary, then the layout check training runs: a file training would
     refuse is reported as such (exit 2), not shown as if it were fine."""
-    from .data import describe
-    from .data.hdf5 import open_dataset, validate
-    from .errors import DatasetError
+    from ..data import describe
+    from ..data.hdf5 import open_dataset, validate
+    from ..errors import DatasetError
 
     print(describe(args.path))
     try:
@@ -68,7 +68,7 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from . import checkpoint
+    from .. import checkpoint
 
     out = checkpoint.export(args.checkpoint, args.out, tuple(args.float16))
     size = (out / "model.safetensors").stat().st_size
@@ -78,11 +78,11 @@ def cmd_export(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from . import checkpoint
-    from .config import Config, preset
-    from .config_cli import merged, parse_flags, read_config_file
-    from .data.hdf5 import dataset_env
-    from .train.loop import train
+    from .. import checkpoint
+    from ..config import Config, preset
+    from ..config.flags import merged, parse_flags, read_config_file
+    from ..data.hdf5 import dataset_env
+    from ..train.loop import train
 
     resuming = args.resume and args.out and (Path(args.out) / "latest").exists()
     if resuming:
@@ -125,7 +125,7 @@ def cmd_train(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from . import envs
+    from .. import envs
 
     p = argparse.ArgumentParser(prog="qantara", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -207,8 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     x.set_defaults(fn=cmd_export)
 
-    from .eval.cli import add_commands as add_eval_commands
-    from .report.cli import add_commands as add_report_commands
+    from .eval import add_commands as add_eval_commands
+    from .report import add_commands as add_report_commands
 
     add_eval_commands(sub)
     add_report_commands(sub)
@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     args, rest = p.parse_known_args(argv)
     if rest and not getattr(args, "takes_config_flags", False):
         p.error(f"unrecognized arguments: {' '.join(rest)}")
-    args.config_flags = rest  # --section.key VALUE, typed by config_cli
+    args.config_flags = rest  # --section.key VALUE, typed by config.flags
     args.command_line = "qantara " + " ".join(shlex.quote(a) for a in argv)
     try:
         return args.fn(args)

@@ -1,6 +1,6 @@
 """Reading a config from the command line and from files: one system for every command.
 
-The config dataclasses (config.py) are the schema; tyro turns them into typed flags,
+The config dataclasses (schema.py) are the schema; tyro turns them into typed flags,
 `--section.key VALUE`, with every key's type, default (the preset's, or the resumed
 checkpoint's) and doc in `--help`. A YAML or JSON file (`--config FILE`) holds any subset
 of the keys and is applied first; flags win over it. Errors become one-line ConfigErrors.
@@ -15,8 +15,8 @@ import os
 import re
 from pathlib import Path
 
-from .config import Config
-from .errors import ConfigError
+from ..errors import ConfigError
+from .schema import Config
 
 
 def read_config_file(path: str | os.PathLike) -> dict:
