@@ -28,8 +28,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/train_throughput.py
-	$(BIN)/python benchmarks/planning.py
+	$(BIN)/python benchmarks/speed/train_throughput.py
+	$(BIN)/python benchmarks/speed/planning.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -19,7 +19,7 @@ def tworoom_file(tmp_path_factory):
 
 def load_benchmark(name: str):
     """A script under benchmarks/ imported as a module, so a test can call its functions."""
-    path = Path(__file__).parents[1] / "benchmarks" / f"{name}.py"
+    (path,) = (Path(__file__).parents[1] / "benchmarks").glob(f"*/{name}.py")  # its group
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

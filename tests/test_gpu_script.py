@@ -1,4 +1,4 @@
-"""benchmarks/gpu.py, the prepared GPU check, runs here at toy size on the CPU, with the
+"""benchmarks/speed/gpu.py, the prepared GPU check, runs here at toy size on the CPU, with the
 packages a bare GPU machine lacks (simulators, tyro, hdf5plugin, gymnasium) blocked."""
 
 import json
@@ -21,7 +21,7 @@ class Block(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, Block())
 sys.argv = ["gpu.py", "--toy", "--train-steps", "4", "--repeats", "1", "--out", {str(out)!r},
             "--compile", "--budget-s", "0"]  # past its budget: the compiled variants skipped
-runpy.run_path({str(ROOT / "benchmarks" / "gpu.py")!r}, run_name="__main__")
+runpy.run_path({str(ROOT / "benchmarks" / "speed" / "gpu.py")!r}, run_name="__main__")
 """
     env = {"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "2"}
     subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=300)

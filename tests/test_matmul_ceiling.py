@@ -1,4 +1,4 @@
-"""benchmarks/matmul_ceiling.py: every shape timed in both precisions, flops counted right."""
+"""benchmarks/speed/matmul_ceiling.py: every shape timed in both precisions, flops counted right."""
 
 import json
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
-SCRIPT = ROOT / "benchmarks" / "matmul_ceiling.py"
+SCRIPT = ROOT / "benchmarks" / "speed" / "matmul_ceiling.py"
 
 
 def test_every_shape_is_timed_in_fp32_and_bf16_with_its_flops(tmp_path):

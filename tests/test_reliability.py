@@ -112,9 +112,9 @@ def test_a_nan_in_a_batch_stops_training_naming_the_step(tworoom_file, tmp_path,
 
 
 def test_two_kills_and_resumes_give_the_uninterrupted_run(tmp_path):
-    """benchmarks/kill_resume.py at 2 kills (one mid-checkpoint, one mid-batch), tiny model."""
+    """benchmarks/reliability/kill_resume.py at 2 kills (mid-checkpoint, mid-batch), tiny model."""
     out = tmp_path / "kr.json"
-    bench = Path(__file__).parents[1] / "benchmarks" / "kill_resume.py"
+    bench = Path(__file__).parents[1] / "benchmarks" / "reliability" / "kill_resume.py"
     cmd = [sys.executable, str(bench), "--kills", "2", "--kinds", "save,data", "--tiny"]
     cmd += ["--steps", "30", "--ckpt-every", "5", "--workdir", str(tmp_path), "--out", str(out)]
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)
@@ -125,10 +125,10 @@ def test_two_kills_and_resumes_give_the_uninterrupted_run(tmp_path):
 
 
 def test_fuzzed_files_all_end_in_a_clear_error(tmp_path):
-    """A fixed-seed subset of benchmarks/fuzz.py: datasets, stats JSON, checkpoints,
+    """A fixed-seed subset of benchmarks/reliability/fuzz.py: datasets, stats JSON, checkpoints,
     overrides, each malformed; every case must end in a QantaraError naming the file."""
     out = tmp_path / "fuzz.json"
-    bench = Path(__file__).parents[1] / "benchmarks" / "fuzz.py"
+    bench = Path(__file__).parents[1] / "benchmarks" / "reliability" / "fuzz.py"
     cmd = [sys.executable, str(bench), "--cases", "150", "--seed", "1", "--out", str(out)]
     subprocess.run(cmd, check=True, capture_output=True, timeout=600)
     doc = json.loads(out.read_text())

@@ -1,4 +1,4 @@
-"""benchmarks/suite_table.py: cells over training seeds, baselines beside, wall times."""
+"""benchmarks/suite/suite_table.py: cells over training seeds, baselines beside, wall times."""
 
 import json
 import os
@@ -10,6 +10,7 @@ import pytest
 from .conftest import load_benchmark
 
 ROOT = Path(__file__).parents[1]
+SUITE = ROOT / "benchmarks" / "suite"
 
 
 def _table():
@@ -80,7 +81,7 @@ def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
     env = {**os.environ, "RESULTS": str(tmp_path), "RUN_CELL": f"bash {record}"}
     cells = ["tworoom:11", "tworoom:22", "cube:11:lewm", "cube:11:gcbc", "reacher:33"]
     subprocess.run(
-        ["bash", str(ROOT / "benchmarks" / "suite_queue.sh"), *cells], env=env, check=True
+        ["bash", str(ROOT / "benchmarks" / "suite" / "suite_queue.sh"), *cells], env=env, check=True
     )
     assert log.read_text().splitlines() == [
         "tworoom 22 5000 qantara",
@@ -100,7 +101,7 @@ def test_queue_stops_before_the_next_cell_when_the_stop_file_appears(tmp_path):
         "STOP_FILE": str(stop),
     }
     subprocess.run(
-        ["bash", str(ROOT / "benchmarks" / "suite_queue.sh"), "tworoom:22", "cube:11:lewm"],
+        ["bash", str(SUITE / "suite_queue.sh"), "tworoom:22", "cube:11:lewm"],
         env=env,
         check=True,
     )
@@ -128,8 +129,55 @@ def _fake_qantara(tmp_path):
         "DATA": str(tmp_path / "data"),
         "RESULTS": str(tmp_path / "results"),
         "RUNS": str(tmp_path / "runs"),
+        # the checkout under test may have uncommitted changes; the refusal is tested below
+        "ALLOW_DIRTY": "1",
     }
     return log, env
+
+
+def test_a_suite_cell_is_refused_from_uncommitted_code_unless_allowed(tmp_path):
+    import shutil
+    import sys
+
+    # a checkout of its own holding the script and the real provenance check
+    repo = tmp_path / "repo"
+    (repo / "benchmarks" / "suite").mkdir(parents=True)
+    (repo / "src" / "qantara").mkdir(parents=True)
+    shutil.copy(SUITE / "suite_run.sh", repo / "benchmarks" / "suite")
+    shutil.copy(ROOT / "src" / "qantara" / "provenance.py", repo / "src" / "qantara")
+    (repo / "src" / "qantara" / "__init__.py").write_text("")
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "."], check=True)
+    subprocess.run([*git, "commit", "-qm", "x"], check=True)
+    (repo / "src" / "qantara" / "__init__.py").write_text("x = 2\n")  # uncommitted code
+    log, env = _fake_qantara(tmp_path)
+    del env["ALLOW_DIRTY"]
+    env["PYTHON"] = sys.executable
+    env["PYTHONPATH"] = str(repo / "src")
+    cell = ["bash", str(repo / "benchmarks" / "suite" / "suite_run.sh"), "tworoom", "11", "2"]
+    run = subprocess.run(cell, env=env, capture_output=True, text=True)
+    assert run.returncode == 2, run.stderr
+    assert "src/qantara/__init__.py" in run.stderr and "ALLOW_DIRTY=1" in run.stderr
+    assert not log.exists()  # nothing collected, trained or evaluated
+    env["ALLOW_DIRTY"] = "1"
+    ok = subprocess.run(cell, env=env, capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert any(c.startswith("train") for c in log.read_text().splitlines())
+
+
+def test_provenance_names_uncommitted_source_files(monkeypatch):
+    from qantara import provenance
+
+    monkeypatch.setattr(provenance, "_git", lambda *a: "M src/qantara/x.py\n M Makefile")
+    assert provenance.source_changes() == ["src/qantara/x.py", "Makefile"]
+    monkeypatch.delenv("ALLOW_DIRTY", raising=False)
+    assert provenance.require_clean_source() == 2
+    monkeypatch.setenv("ALLOW_DIRTY", "1")
+    assert provenance.require_clean_source() == 0
+    monkeypatch.setattr(provenance, "_git", lambda *a: "")
+    monkeypatch.delenv("ALLOW_DIRTY")
+    assert provenance.require_clean_source() == 0
 
 
 def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(tmp_path):
@@ -141,7 +189,7 @@ def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(
         "STEPS": "10000",
         "TRAIN_ARGS": "--objective.w_state 1",
     }
-    script = ROOT / "benchmarks" / "reacher_variant.sh"
+    script = ROOT / "benchmarks" / "experiments" / "reacher_variant.sh"
     subprocess.run(["bash", str(script), "22", "33"], env=env, check=True)
     calls = log.read_text().splitlines()
     collects = [c for c in calls if c.startswith("collect")]
@@ -166,7 +214,8 @@ def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(
 def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
     log, env = _fake_qantara(tmp_path)
     env["LR"] = "3e-4"
-    subprocess.run(["bash", str(ROOT / "benchmarks" / "reacher_lr.sh")], env=env, check=True)
+    script = ROOT / "benchmarks" / "experiments" / "reacher_lr.sh"
+    subprocess.run(["bash", str(script)], env=env, check=True)
     calls = log.read_text().splitlines()
     (train,) = [c for c in calls if c.startswith("train")]
     assert "--train.lr 3e-4" in train and "--seed 22" in train and "reacher-cpu.h5" in train
@@ -184,7 +233,7 @@ def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):
 def test_a_suite_cell_with_a_changed_recipe_is_named_by_its_variant(tmp_path):
     log, env = _fake_qantara(tmp_path)
     env["CHECKPOINTS"] = str(tmp_path / "checkpoints")
-    script = ROOT / "benchmarks" / "suite_run.sh"
+    script = ROOT / "benchmarks" / "suite" / "suite_run.sh"
     run = [
         {**env, "VARIANT": "wstate3", "TRAIN_ARGS": "--objective.w_state 3"},
         env,

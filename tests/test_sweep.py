@@ -8,7 +8,7 @@ import yaml
 
 from .test_suite_table import ROOT, _fake_qantara
 
-SWEEP = ROOT / "benchmarks" / "sweep.py"
+SWEEP = ROOT / "benchmarks" / "experiments" / "sweep.py"
 
 
 def _sweep_file(tmp_path, results):
@@ -66,17 +66,17 @@ def test_an_unknown_recipe_in_a_cell_is_refused_by_name(tmp_path):
 
 
 def test_the_shipped_sweep_file_names_the_issues_cells():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks" / "experiments"))
     import sweep
 
-    doc = sweep.load(ROOT / "benchmarks" / "ablations.yaml")
+    doc = sweep.load(ROOT / "benchmarks" / "experiments" / "ablations.yaml")
     todo = sweep.cells(doc)
     assert len(todo) == 8 * 3 + 2 * 2 * 3  # Push-T: 8 recipes; Cube and Reacher: 2
     assert all("--objective.replicas" in doc["recipes"][r] for r, _, _ in todo)
 
 
 def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks" / "experiments"))
     import ablation_table
 
     results = tmp_path / "abl"

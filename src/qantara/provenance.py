@@ -58,6 +58,34 @@ def _cpuinfo(field: str) -> str | None:
     return None
 
 
+# what decides a number: a result made with uncommitted changes here is marked, and the
+# suite and sweep runners refuse to record one unless told to (ALLOW_DIRTY=1)
+SOURCE_PATHS = ("src", "benchmarks", "pyproject.toml", "constraints.txt", "Makefile")
+
+
+def source_changes() -> list[str] | None:
+    """Tracked files under SOURCE_PATHS with uncommitted changes (None outside a git tree)."""
+    out = _git("status", "--porcelain", "--untracked-files=no", "--", *SOURCE_PATHS)
+    if out is None:
+        return None
+    return [line.split(maxsplit=1)[1] for line in out.splitlines() if line.strip()]
+
+
+def require_clean_source() -> int:
+    """`python -m qantara.provenance --require-clean`: exit 2 naming the changed files when
+    the code has uncommitted changes, unless ALLOW_DIRTY=1 (the result is then marked)."""
+    changed = source_changes()
+    if changed and os.environ.get("ALLOW_DIRTY") != "1":
+        shown = ", ".join(changed[:5]) + (" ..." if len(changed) > 5 else "")
+        print(
+            f"refusing to record a result from uncommitted code ({shown}): commit first, "
+            "or set ALLOW_DIRTY=1 to record it marked as dirty",
+            file=sys.stderr,
+        )
+        return 2
+    return 0
+
+
 def cpu_model() -> str:
     return _cpuinfo("model name") or platform.processor() or platform.machine()
 
@@ -80,11 +108,14 @@ def provenance(command: str | None = None) -> dict:
             versions[name] = None
     commit = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    changed = source_changes() if commit else None
     cuda = torch.cuda.is_available()
     return {
         "command": command if command is not None else " ".join(sys.argv),
         "git_commit": commit,
         "git_dirty": None if status is None else bool(status),
+        # uncommitted changes to the code that computes results (SOURCE_PATHS), not to results
+        "git_dirty_source": None if changed is None else bool(changed),
         "packages": versions,
         "python": platform.python_version(),
         "platform": platform.platform(),
@@ -93,3 +124,9 @@ def provenance(command: str | None = None) -> dict:
         "torch_threads": torch.get_num_threads(),
         "device": torch.cuda.get_device_name(0) if cuda else "cpu",
     }
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--require-clean"]:
+        sys.exit("usage: python -m qantara.provenance --require-clean")
+    sys.exit(require_clean_source())

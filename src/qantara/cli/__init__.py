@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         metavar="MODULE",
         help="store these modules' weights as float16 (half the bytes; loaded back as fp32), "
-        "e.g. predictor decoder: benchmarks/export_precision.py measures what it changes",
+        "e.g. predictor decoder (benchmarks/experiments/export_precision.py: what it changes)",
     )
     x.set_defaults(fn=cmd_export)
 

@@ -14,7 +14,7 @@ from .schema import Config, ObjectiveConfig, PlanConfig, TrainConfig
 
 # One `cpu` preset serves all four environments (64 px, frameskip 5, batch 64, 5000 steps,
 # the per-env CEM iterations of ENV_PLAN_DEFAULTS); what differs per environment is data,
-# set in benchmarks/suite_run.sh, and the few keys of ENV_CPU_OVERRIDES. Measured reasons
+# set in benchmarks/suite/suite_run.sh, and the few keys of ENV_CPU_OVERRIDES. Measured reasons
 # (results/suite/, 3 eval seeds x 50):
 # - tworoom: CEM 100 / BC 58 / video-inverse 63 against targets 90 / 50 / 50.
 # - pusht: 75 / 64 / 69 against 70 / 50 / 50, CEM at SPEC's 30 iterations.

@@ -4,7 +4,7 @@ The same start states and action sequences step both implementations; we
 measure the largest state divergence, the steps whose success flags differ and
 the frames' mean absolute difference at 224 px and at the training size.
 `run(env, sequences)` gives those figures; the tests assert them and
-benchmarks/conformance.py writes them to results/conformance.json.
+benchmarks/data/conformance.py writes them to results/conformance.json.
 
 stable-worldmodel is a test-only dependency (Makefile: `pip install --no-deps
 stable-worldmodel==0.1.1` plus loguru).

@@ -4,7 +4,7 @@ A planning call is many small elementwise ops per layer around a few matmuls (no
 AdaLN modulation, RoPE, a softmax over a handful of keys); inductor fuses them.
 Compiling costs a minute or more on a CPU, so the generated code goes to inductor's
 on-disk caches (FX graph and autograd) in one directory: a machine pays the compile
-once, and every later process only re-traces (`benchmarks/compile_cpu.py` measures
+once, and every later process only re-traces (`benchmarks/speed/compile_cpu.py` measures
 the cold and the warm first call). Opt-in (`plan.compile`): it pays only where the
 calls outlast the tracing, and whether it pays at all depends on the CPU.
 """

@@ -27,7 +27,7 @@ from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.world_model import WorldModel
 from ..provenance import provenance
 from .batches import BatchPlan, Prefetcher, batch_indices  # noqa: F401  (batch_indices: tests)
-from .objective import compute_losses, training_autocast
+from .objective import compute_losses, training_autocast, training_precision
 from .optim import lr_at, make_optimizer
 
 # what a resume may change without --allow-config-change: the run's length
@@ -212,6 +212,7 @@ def train(
         except ImportError:  # tensorboard is optional at run time
             tb = None
     autocast = training_autocast(tc.precision, device)
+    precision = training_precision(tc.precision, device)  # what the forward runs in
     end = total if stop_after is None else min(total, start + stop_after)
     bar = tqdm(
         range(start, end),
@@ -291,6 +292,7 @@ def train(
                         "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
                         "skipped_episodes": ds.skipped_episodes,
                         "train_seconds": prior_seconds + time.perf_counter() - t0,
+                        "train_precision": precision,
                         # kept by `qantara export`: a shipped checkpoint names its training
                         "provenance": run_provenance,
                     },
@@ -315,4 +317,7 @@ def train(
         "data_wait_seconds": loader.wait_seconds,
         "last": last,
         "out": str(out_dir),
+        "precision": precision,
+        # commit, dirty flags, packages, CPU model: what made this (part of the) run
+        "provenance": run_provenance,
     }

@@ -23,10 +23,16 @@ from ..model.sigreg import random_projections, sigreg
 from .modes import sample_taus
 
 
+def training_precision(precision: str, device: str) -> str:
+    """What `train.precision` resolves to on this device: auto = bf16 on CUDA, else fp32."""
+    cuda = str(device).startswith("cuda")
+    return "bf16" if precision == "bf16" or (precision == "auto" and cuda) else "fp32"
+
+
 def training_autocast(precision: str, device: str) -> torch.autocast:
     """bf16 autocast of the forward pass, or none; weights and optimiser stay fp32."""
     kind = "cuda" if str(device).startswith("cuda") else "cpu"
-    bf16 = precision == "bf16" or (precision == "auto" and kind == "cuda")
+    bf16 = training_precision(precision, device) == "bf16"
     return torch.autocast(kind, dtype=torch.bfloat16, enabled=bf16)
 
 

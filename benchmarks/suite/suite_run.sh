@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# One cell of the cpu-scale suite (issue 14): ENV's datasets when missing (training set:
+# collector seed 1; evaluation starts and goals: seed 777, Reacher's from the random-action
+# collector as LeWM evaluates it), one training run with SEED, the evaluation of all three
+# paradigms (50 episodes x 3 eval seeds) and the shipped weights checkpoints/ENV-cpu-sSEED.
+#
+#   bash benchmarks/suite/suite_run.sh ENV SEED [STEPS] [MODEL]   # ENV: tworoom pusht cube reacher
+#                                                           # MODEL: qantara (default) lewm gcbc
+#   TRAIN_POLICY=expert bash benchmarks/suite/suite_run.sh reacher 11  # another training collector
+#
+# Reacher's training collector is `mixed` (each episode expert or uniform random, half each):
+# on starts of a third collector seed (778) CEM reached 82% from it against 20% from expert
+# episodes alone (results/validation/), since the planner's cost must rank actions the expert
+# never takes. The other envs train on their scripted expert. Reacher's recipe also weighs
+# the state loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the
+# data's env): CEM 76 / 72 against 22 / 32 for seeds 22 / 33 on the same seed-778 starts.
+#
+# Safe to run again: collection is skipped when the file exists, training resumes from the
+# run's last checkpoint, export and evaluation replace their outputs atomically.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+# a cell records the code that made it: refused from uncommitted code (src, benchmarks, the
+# build files) unless ALLOW_DIRTY=1, and then marked dirty in the tables
+${PYTHON:-.venv/bin/python} -m qantara.provenance --require-clean
+ENV=$1
+SEED=$2
+STEPS=${3:-5000}
+MODEL=${4:-qantara}
+SUITE_POLICY=""   # the env's default collector
+# Reacher trains on the expert alone (noise 0.2) and evaluates on random-policy data, as LeWM;
+# `TRAIN_POLICY=mixed` is the former recipe, a labelled variant
+# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `expert`): its
+# data and run are named ENV-POLICY, and the suite table leaves them out
+TRAIN_POLICY=${TRAIN_POLICY:-$SUITE_POLICY}
+TRAIN=$ENV-cpu    # the training file
+TAG=$ENV          # what names the run and the checkpoint
+if [ "$TRAIN_POLICY" != "$SUITE_POLICY" ]; then TRAIN=$ENV-$TRAIN_POLICY; TAG=$ENV-$TRAIN_POLICY; fi
+# VARIANT names a change to the recipe made by TRAIN_ARGS (extra `qantara train` flags), as
+# the Reacher cells made at w_state 3 before its recipe changed were:
+#   VARIANT=wstate3 TRAIN_ARGS="--objective.w_state 3" bash benchmarks/suite/suite_run.sh reacher 11
+# named ENV-VARIANT, and left out of the suite table (a changed recipe never takes a suite
+# cell's name; a cell named by its TRAIN_POLICY needs no VARIANT)
+VARIANT=${VARIANT:-}
+read -r -a EXTRA <<< "${TRAIN_ARGS:-}"
+[ -z "$VARIANT" ] || TAG=$TAG-$VARIANT
+if [ ${#EXTRA[@]} -gt 0 ] && [ "$TAG" = "$ENV" ]; then
+  echo "suite_run.sh: TRAIN_ARGS changes the recipe; name the change with VARIANT=..." >&2
+  exit 2
+fi
+[ "$MODEL" = qantara ] || TAG=$TAG-$MODEL
+NAME=$TAG-cpu-s$SEED
+Q=${QANTARA:-.venv/bin/qantara}  # the tests put a recorder here
+D=${DATA:-data}
+R=${RESULTS:-results}
+RUNS=${RUNS:-runs}
+C=${CHECKPOINTS:-checkpoints}
+TRAIN_EPISODES=${TRAIN_EPISODES:-1000}
+EVAL_EPISODES=${EVAL_EPISODES:-300}
+EPISODES=${EPISODES:-50}
+SEEDS=${SEEDS:-3}
+EVAL_POLICY=()
+[ "$ENV" = reacher ] && EVAL_POLICY=(--policy random)
+# Cube's cost is rendering (ENVS.md): draw only the rows clips with frameskip 5 read
+RENDER=()
+[ "$ENV" = cube ] && RENDER=(--render-every 5)
+mkdir -p "$D" "$R/suite" "$RUNS"
+POLICY=()
+[ -z "$TRAIN_POLICY" ] || POLICY=(--policy "$TRAIN_POLICY")
+[ -f "$D/$TRAIN.h5" ] || $Q collect "$ENV" --episodes "$TRAIN_EPISODES" --out "$D/$TRAIN.h5" \
+  --seed 1 "${RENDER[@]}" "${POLICY[@]}" --results "$R/suite/${TRAIN%-cpu}-collect-train.json"
+[ -f "$D/$ENV-eval.h5" ] || $Q collect "$ENV" --episodes "$EVAL_EPISODES" --out "$D/$ENV-eval.h5" \
+  --seed 777 "${EVAL_POLICY[@]}" "${RENDER[@]}" --results "$R/suite/$ENV-collect-eval.json"
+
+RUN=$RUNS/$NAME
+CKPT=$C/$NAME
+$Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --seed "$SEED" --out "$RUN" \
+  --train.keep_every 1000 --resume "${EXTRA[@]}" > "$RUN.summary.json"
+cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
+# the shipped weights, evaluated as shipped: predictor (and decoder) stored in float16, the
+# encoder in float32 (results/export-precision.json: float16 rounding moves the encoder's
+# latents far more than the predictor's outputs). FLOAT16="" ships all float32, as the
+# first cells were.
+FLOAT16=${FLOAT16-predictor decoder}
+[ "$MODEL" = gcbc ] && FLOAT16=${FLOAT16/ decoder/}  # GCBC has no decoder
+HALF=()
+[ -z "$FLOAT16" ] || HALF=(--float16 $FLOAT16)
+$Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" "${HALF[@]}"
+cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
+$Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \
+  --seed 0 --eval-seeds "$SEEDS" --latency-episodes 5 --out "$R/suite/$NAME.json" \
+  --gif "$R/suite/$NAME.gif"
