@@ -18,7 +18,7 @@ from qantara.provenance import CPU_FLAGS, cpu_flags, provenance  # noqa: F401 (t
 def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
     """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
     them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
-    (`bf16_probe_512` in results/matmul-ceiling.json), so timing it at the paper's sizes
+    (`bf16_probe_512` in results/speed/matmul-ceiling.json), so timing it at the paper's sizes
     takes many minutes and says only that."""
     has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
     return ["fp32", "bf16"] if has_units else ["fp32"]

@@ -171,7 +171,7 @@ def test_the_expert_pushes_the_t_onto_the_drawn_goal(tmp_path):
     assert (final > 0.95).sum() >= 3, final  # measured over 50 episodes in the README
     assert (collector == 2).all()
     steps = action[~np.isnan(action).any(1)]
-    # 0.35 per axis over 50 episodes (results/collect-pusht.json), above the human demos'
+    # 0.35 per axis over 50 episodes (results/data/collect-pusht.json), above the human demos'
     # ~0.2: the walk round the T runs at 0.7, which its success needs (docs/collectors.md)
     assert 0.1 < steps.std(0).mean() < 0.45
 

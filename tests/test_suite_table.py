@@ -219,7 +219,9 @@ def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
     calls = log.read_text().splitlines()
     (train,) = [c for c in calls if c.startswith("train")]
     assert "--train.lr 3e-4" in train and "--seed 22" in train and "reacher-cpu.h5" in train
-    assert (tmp_path / "results" / "validation" / "reacher-lr3e-4-cpu-s22-train.json").exists()
+    assert (
+        tmp_path / "results" / "experiments" / "validation" / "reacher-lr3e-4-cpu-s22-train.json"
+    ).exists()
 
 
 def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):

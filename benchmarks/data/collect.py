@@ -6,7 +6,7 @@ how far the block moves and turns over 25-step windows, and for the fixed-goal
 expert the fraction of episodes that end with coverage > 0.95 and their lengths.
 Reacher: the fraction of near-static steps. Two-Room: episodes crossing the door. Push-T: steps
 that move the block. Cube: windows whose cube stays within 0.04 m. Writes
-results/collect-<env>[-<policy>].json.
+results/data/collect-<env>[-<policy>].json.
 
     python benchmarks/data/collect.py tworoom --episodes 200
     python benchmarks/data/collect.py pusht --episodes 50
@@ -198,7 +198,7 @@ def main() -> None:
         doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
     default = envs.spec(args.env).policies[:1]
     suffix = f"-{args.policy}" if args.policy and (args.policy,) != default else ""
-    out = Path(args.out or f"results/collect-{args.env}{suffix}.json")
+    out = Path(args.out or f"results/data/collect-{args.env}{suffix}.json")
     write_result(out, doc)
 
 

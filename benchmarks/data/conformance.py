@@ -1,11 +1,11 @@
-"""Our environments against stable-worldmodel's own code: results/conformance.json.
+"""Our environments against stable-worldmodel's own code: results/data/conformance.json.
 
 The figures tests/test_conformance.py asserts, at 100 sequences x 100 steps per
 environment: max and median state divergence, sequences diverging past 1e-3 and
 their median first step, success-flag mismatches, frame mean absolute difference
 at 224 px and 64 px (Cube's frames on every 10th sequence: 0.3 s a frame).
 
-    python benchmarks/data/conformance.py [--sequences 100] [--out results/conformance.json]
+    python benchmarks/data/conformance.py [--sequences 100] [--out results/data/conformance.json]
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def main() -> None:
     ap.add_argument("--sequences", type=int, default=100)
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--envs", nargs="+", default=list(conformance.ENVS))
-    ap.add_argument("--out", default="results/conformance.json")
+    ap.add_argument("--out", default="results/data/conformance.json")
     args = ap.parse_args()
     envs = {}
     for name in args.envs:

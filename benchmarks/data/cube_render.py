@@ -4,7 +4,7 @@ In one process: ms per env step with a 64 px frame rendered, for the `fast` look
 (simplified meshes, 1024 shadow map, no multisampling) and the `original` one;
 the mean absolute pixel difference between the looks over the same states;
 then collection with 2 workers for each look (every frame rendered) and for the
-fast look rendering 1 frame in 5. Writes results/cube-render.json.
+fast look rendering 1 frame in 5. Writes results/data/cube-render.json.
 
     python benchmarks/data/cube_render.py [--episodes 2] [--steps 20]
 """
@@ -45,7 +45,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--steps", type=int, default=20)
-    ap.add_argument("--out", default="results/cube-render.json")
+    ap.add_argument("--out", default="results/data/cube-render.json")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     fast, orig = CubeEnv(look="fast"), CubeEnv(look="original")

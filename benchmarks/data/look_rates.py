@@ -1,4 +1,4 @@
-"""Collection speed of each environment's looks: results/collect-looks.json.
+"""Collection speed of each environment's looks: results/data/collect-looks.json.
 
 A look other than the benchmark's stays only where it buys collection speed, so
 both are timed here the same way: env steps per second with a frame drawn every
@@ -49,7 +49,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--image-size", type=int, default=64)
-    ap.add_argument("--out", default="results/collect-looks.json")
+    ap.add_argument("--out", default="results/data/collect-looks.json")
     args = ap.parse_args()
     out = {}
     for name, looks in LOOKS.items():

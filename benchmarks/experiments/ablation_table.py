@@ -53,7 +53,7 @@ def _cell(files: list[Path], paradigm: str) -> dict | None:
 
 
 def table(doc: dict, suite: Path) -> dict:
-    ablations = Path(doc.get("results", "results/ablations")) / "suite"
+    ablations = Path(doc.get("results", "results/experiments/ablations")) / "suite"
     rows = {}
     for recipe in ["reference", *doc["recipes"]]:
         row = []

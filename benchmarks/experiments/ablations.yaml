@@ -10,7 +10,7 @@
 steps: 5000
 episodes: 50
 eval_seeds: 2
-results: results/ablations
+results: results/experiments/ablations
 recipes:
   uniform5: [--objective.modes, uniform, --objective.replicas, "5"]
   drop-policy: [--objective.modes, forward, inverse, video, joint, --objective.replicas, "5"]

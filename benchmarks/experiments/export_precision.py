@@ -1,7 +1,7 @@
 """What storing a module's weights in float16 changes, per shipped checkpoint.
 
     python benchmarks/experiments/export_precision.py [--checkpoints checkpoints/*] \
-        [--out results/export-precision.json]
+        [--out results/experiments/export-precision.json]
 
 Checkpoints shipped after the first seed-11 ones store the predictor and decoder in float16
 (`qantara export --float16 predictor decoder`: 5.5 MB instead of 9), which keeps the
@@ -102,7 +102,7 @@ def main() -> None:
     ap.add_argument(
         "--checkpoints", nargs="+", default=sorted(map(str, (root / "checkpoints").iterdir()))
     )
-    ap.add_argument("--out", default="results/export-precision.json")
+    ap.add_argument("--out", default="results/experiments/export-precision.json")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument(
         "--paradigms", nargs="+", help="only these (CEM at full budget takes minutes a module)"

@@ -2,15 +2,15 @@
 
     # SR at the kept checkpoints of one run (train with --train.keep_every N)
     python benchmarks/experiments/learning_curve.py steps --run runs/tworoom-cpu-s11 \
-        --data data/tworoom-eval.h5 --episodes 50 --out results/curve-tworoom-steps.json
+        --data data/tworoom-eval.h5 --episodes 50 --out results/experiments/curve-tworoom-steps.json
     # SR of runs trained on datasets of several sizes (same collector seed, same steps)
     python benchmarks/experiments/learning_curve.py data --env tworoom --sizes 250 500 1000 \
-        --steps 5000 --data data/tworoom-eval.h5 --out results/curve-tworoom-data.json
+        --steps 5000 --data data/tworoom-eval.h5 --out results/experiments/curve-tworoom-data.json
     # a finished run stands in for its size (same steps and loss weights, checked), and
     # the collector's policy can be named (e.g. Reacher's expert+random `mixed`)
     python benchmarks/experiments/learning_curve.py data --env reacher --sizes 250 500 \
         --existing 1000=runs/reacher-cpu-s11 --data data/reacher-eval.h5 --paradigms cem \
-        --out results/curve-reacher-data.json
+        --out results/experiments/curve-reacher-data.json
 
 The data mode trains the env's `cpu` recipe (`preset("cpu", env=...)`, as `qantara train`
 picks from the data); any other argument is a config flag over it (`--objective.w_state 3`).

@@ -2,7 +2,7 @@
 where two runs' losses part (README, Reacher seeds).
 
     python benchmarks/experiments/loss_windows.py --column sigreg --windows 1500:2500 4500:5000 \
-        --out results/loss-windows.json
+        --out results/experiments/loss-windows.json
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Model error or planner error? CEM's plan against the dataset's own actions, same starts.
 
     python benchmarks/experiments/model_vs_planner.py --checkpoint checkpoints/pusht-cpu-s11 \
-        --data data/pusht-eval.h5 --episodes 50 --out results/model-vs-planner-pusht.json
+        --data data/pusht-eval.h5 --episodes 50 \
+        --out results/experiments/model-vs-planner-pusht.json
 
 For each evaluation start (the goal is the frame 25 steps later in the same episode),
 two 25-step action sequences are scored by the model and run in the environment:

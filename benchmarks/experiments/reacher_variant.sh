@@ -13,7 +13,7 @@
 #   VARIANT=ep2000 TRAIN_EPISODES=2000 bash benchmarks/experiments/reacher_variant.sh 22 33
 #
 # Runs and exports stay under runs/experiments (not shipped); the scores and the training
-# metrics go to results/validation/. Safe to re-run: training resumes, finished scores skip.
+# metrics go to results/experiments/validation/. Safe to re-run: training resumes, finished scores skip.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 Q=${QANTARA:-.venv/bin/qantara}  # the tests put a recorder here
@@ -30,7 +30,7 @@ EPISODES=${EPISODES:-50}
 VAL=$D/reacher-val778.h5
 TRAIN=$D/reacher-cpu.h5   # the suite's training set (suite_run.sh's command)
 [ "$TRAIN_EPISODES" = 1000 ] || TRAIN=$D/reacher-cpu-ep$TRAIN_EPISODES.h5
-mkdir -p "$D" "$X" "$R/validation"
+mkdir -p "$D" "$X" "$R/experiments/validation"
 # collection records of these files go beside the runs: the suite's own are not rewritten
 [ -f "$TRAIN" ] || $Q collect reacher --episodes "$TRAIN_EPISODES" --out "$TRAIN" --seed 1 \
   --policy mixed --results "$X/$(basename "$TRAIN" .h5)-collect.json"
@@ -38,7 +38,7 @@ mkdir -p "$D" "$X" "$R/validation"
   --results "$X/reacher-collect-val778.json"
 
 score() {  # CHECKPOINT NAME: CEM on the validation starts, one eval seed
-  local out=$R/validation/$2-val778.json
+  local out=$R/experiments/validation/$2-val778.json
   [ -f "$out" ] || $Q eval --checkpoint "$1" --data "$VAL" --paradigm cem --episodes "$EPISODES" \
     --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$out"
 }
@@ -49,8 +49,8 @@ for SEED in "${@:-22}"; do
   RUN=$X/$NAME
   $Q train --data "$TRAIN" --preset cpu --steps "$STEPS" --seed "$SEED" "${EXTRA[@]}" \
     --out "$RUN" --train.keep_every 1000 --resume > "$RUN.summary.json"
-  cp "$RUN.summary.json" "$R/validation/$NAME-train.json"
-  cp "$RUN/metrics.csv" "$R/validation/$NAME-metrics.csv"
+  cp "$RUN.summary.json" "$R/experiments/validation/$NAME-train.json"
+  cp "$RUN/metrics.csv" "$R/experiments/validation/$NAME-metrics.csv"
   # exported as the suite ships (predictor and decoder in float16), so the two compare alike
   $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$X/checkpoints/$NAME" \
     --float16 predictor decoder

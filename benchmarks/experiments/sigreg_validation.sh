@@ -9,7 +9,7 @@
 #
 # The 0.09 arm is the suite's own Push-T recipe (w_state 3 and w_sigreg 0.09 are the preset's
 # values), trained with the suite's flags. Runs and exports stay under runs/experiments; the
-# scores, summaries and metrics go to results/validation/sigreg-*. Safe to re-run: training
+# scores, summaries and metrics go to results/experiments/validation/sigreg-*. Safe to re-run: training
 # resumes, finished scores are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -20,7 +20,7 @@ X=${RUNS:-runs}/experiments
 SEED=${SEED:-11}
 STEPS=${STEPS:-5000}
 EPISODES=${EPISODES:-50}
-mkdir -p "$D" "$X" "$R/validation" "$R/suite"
+mkdir -p "$D" "$X" "$R/experiments/validation" "$R/suite"
 for ENV in "${@:-pusht}"; do
   RENDER=()
   [ "$ENV" = cube ] && RENDER=(--render-every 5)
@@ -31,19 +31,19 @@ for ENV in "${@:-pusht}"; do
     "${RENDER[@]}" --results "$R/suite/$ENV-collect-train.json"
   VAL=$D/$ENV-val778.h5
   [ -f "$VAL" ] || $Q collect "$ENV" --episodes 100 --out "$VAL" --seed 778 "${VAL_POLICY[@]}" \
-    "${RENDER[@]}" --results "$R/validation/$ENV-collect-val778.json"
+    "${RENDER[@]}" --results "$R/experiments/validation/$ENV-collect-val778.json"
   for W in 0.09 0.18; do
     NAME=$ENV-sigreg$W-cpu-s$SEED
     RUN=$X/$NAME
     $Q train --data "$D/$ENV-cpu.h5" --preset cpu --steps "$STEPS" --seed "$SEED" --out "$RUN" \
       --objective.w_state 3 --objective.w_sigreg "$W" --train.keep_every 1000 --resume \
       > "$RUN.summary.json"
-    cp "$RUN.summary.json" "$R/validation/sigreg-$NAME-train.json"
-    cp "$RUN/metrics.csv" "$R/validation/sigreg-$NAME-metrics.csv"
+    cp "$RUN.summary.json" "$R/experiments/validation/sigreg-$NAME-train.json"
+    cp "$RUN/metrics.csv" "$R/experiments/validation/sigreg-$NAME-metrics.csv"
     CKPT=$X/checkpoints/$NAME
     [ -d "$CKPT" ] || $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" \
       --float16 predictor decoder   # as the suite ships
-    OUT=$R/validation/sigreg-$NAME-val778.json
+    OUT=$R/experiments/validation/sigreg-$NAME-val778.json
     [ -f "$OUT" ] || $Q eval --checkpoint "$CKPT" --data "$VAL" --paradigm all \
       --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$OUT"
   done

@@ -55,13 +55,15 @@ def cells(doc: dict, only: list[str] | None = None) -> list[tuple[str, str, int]
 
 def result_path(doc: dict, recipe: str, env: str, seed: int) -> Path:
     return (
-        Path(doc.get("results", "results/ablations")) / "suite" / f"{env}-{recipe}-cpu-s{seed}.json"
+        Path(doc.get("results", "results/experiments/ablations"))
+        / "suite"
+        / f"{env}-{recipe}-cpu-s{seed}.json"
     )
 
 
 def run_cell(doc: dict, recipe: str, env: str, seed: int) -> int:
     """One cell through suite_run.sh; its return code."""
-    results = doc.get("results", "results/ablations")
+    results = doc.get("results", "results/experiments/ablations")
     environ = {
         **os.environ,
         "VARIANT": recipe,

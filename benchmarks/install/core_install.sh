@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `pip install .` without extras, in a fresh venv: qantara imports, no simulator is
 # installed, and Two-Room runs end to end (collect, train, eval). Writes
-# results/core-install.json (the eval result of that venv, whose provenance lists the
+# results/install/core-install.json (the eval result of that venv, whose provenance lists the
 # packages it had). About 3 minutes, most of it pip.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -22,11 +22,16 @@ PY
   && "$V/bin/qantara" eval --checkpoint run --data d.h5 --paradigm bc --episodes 3 \
        --latency-episodes 0 --out eval.json)
 R=${RESULTS:-results}
-mkdir -p "$R"
+COMMIT=$(git rev-parse HEAD)
+DIRTY=$([ -n "$(git status --porcelain --untracked-files=no)" ] && echo yes || echo no)
+mkdir -p "$R/install"
 "$V/bin/python" -c "
 import json, sys
 d = json.load(open('$W/eval.json'))
 d['what'] = 'pip install . (no extras) in a fresh venv: collect, train 20 steps, eval BC'
-json.dump(d, open('$R/core-install.json', 'w'), indent=1)
+# a non-editable install cannot see the checkout's git: name the commit it was built from
+p = d.setdefault('provenance', {})
+p['git_commit'], p['git_dirty'] = '$COMMIT', '$DIRTY' == 'yes'
+json.dump(d, open('$R/install/core-install.json', 'w'), indent=1)
 "
-echo "core install: OK ($R/core-install.json)"
+echo "core install: OK ($R/install/core-install.json)"

@@ -1,6 +1,6 @@
-"""Time the CI entry point (ruff + the test suite) and write results/test-suite.json.
+"""Time the CI entry point (ruff + the test suite) and write results/install/test-suite.json.
 
-python benchmarks/install/test_suite.py [--out results/test-suite.json]
+python benchmarks/install/test_suite.py [--out results/install/test-suite.json]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from _timing import write_result  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="results/test-suite.json")
+    ap.add_argument("--out", default="results/install/test-suite.json")
     args = ap.parse_args()
     t0 = time.perf_counter()
     proc = subprocess.run(

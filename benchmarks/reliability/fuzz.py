@@ -8,7 +8,8 @@ message names the file (or the override); it fails as a traceback (any other exc
 an acceptance (no error at all), a hang (over 10 s) or an allocation over the file's
 size plus a bound (Python and numpy allocations, via tracemalloc).
 
-    python benchmarks/reliability/fuzz.py [--cases 800] [--seed 0] [--out results/fuzz.json]
+    python benchmarks/reliability/fuzz.py [--cases 800] [--seed 0] \
+        [--out results/reliability/fuzz.json]
 """
 
 from __future__ import annotations
@@ -148,7 +149,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=int, default=800, help="hypothesis examples in all")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="results/fuzz.json")
+    p.add_argument("--out", default="results/reliability/fuzz.json")
     args = p.parse_args()
     from _timing import write_result
 

@@ -9,7 +9,7 @@ those of one uninterrupted run of the same seed, and a kill may cost at most the
 since the last checkpoint.
 
     python benchmarks/reliability/kill_resume.py [--kills 10] [--steps 150] [--ckpt-every 10]
-        [--tiny] [--out results/kill-resume.json]
+        [--tiny] [--out results/reliability/kill-resume.json]
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0, help="draws the kill moments")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--workdir", help="default: a temporary folder")
-    p.add_argument("--out", default="results/kill-resume.json")
+    p.add_argument("--out", default="results/reliability/kill-resume.json")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--fault", help=argparse.SUPPRESS)
     p.add_argument("--data", help=argparse.SUPPRESS)

@@ -2,7 +2,7 @@
 explicit scores with autograd's backward (`train.attention_kernel`), fp32.
 
     python benchmarks/speed/attention_kernels.py [--repeats 5] \
-        [--out results/attention-kernels.json]
+        [--out results/speed/attention-kernels.json]
 
 Times the paper predictor's training step (B = 128 clips x 5 modes, from latents) and
 the cpu preset's full training step with each kernel, interleaved repeat by repeat in
@@ -29,7 +29,7 @@ KERNELS = ("explicit", "fused")
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", default="results/attention-kernels.json")
+    ap.add_argument("--out", default="results/speed/attention-kernels.json")
     args = ap.parse_args()
     doc = {
         "command": "python benchmarks/speed/attention_kernels.py " + shlex.join(sys.argv[1:]),

@@ -7,7 +7,7 @@ curves (bf16 vs fp32 at the same seed, against fp32 seed 22 vs seed 11), and dra
 three curves in one plot.
 
     python benchmarks/speed/bf16_training.py --data data/tworoom-cpu.h5 [--steps 300]
-        [--out results/bf16-training.json] [--bf16]
+        [--out results/speed/bf16-training.json] [--bf16]
 
 On a CPU without bf16 matrix units it refuses to start (`--bf16` runs it anyway): there
 bf16 is emulated two orders of magnitude slower than fp32, so the run would take hours
@@ -55,8 +55,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True)
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--out", default="results/bf16-training.json")
-    ap.add_argument("--plot", default="results/bf16-training.png")
+    ap.add_argument("--out", default="results/speed/bf16-training.json")
+    ap.add_argument("--plot", default="results/speed/bf16-training.png")
     ap.add_argument("--bf16", action="store_true", help="run even without bf16 units")
     args = parse_args(ap)
     flags = cpu_flags()

@@ -8,7 +8,7 @@ compiled call apart, then times eager and compiled interleaved repeat by repeat 
 host's speed drifts), and how far the compiled plan's tokens are from the eager ones.
 
     python benchmarks/speed/compile_cpu.py [--presets cpu paper] [--repeats 5] \
-        [--out results/compile-cpu.json]
+        [--out results/speed/compile-cpu.json]
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", default="results/compile-cpu.json")
+    ap.add_argument("--out", default="results/speed/compile-cpu.json")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:  # prints its result as the last line

@@ -20,7 +20,7 @@ run cut short by its time limit still returns what it measured; past `--budget-s
 seconds the remaining planning variants are skipped and named.
 
     python benchmarks/speed/gpu.py [--toy] [--train-steps 200] [--compile] [--budget-s 400] \
-        [--out results/gpu.json]
+        [--out results/speed/gpu.json]
 """
 
 from __future__ import annotations
@@ -175,7 +175,7 @@ def main() -> None:
     ap.add_argument(
         "--budget-s", type=float, default=400, help="skip planning variants started later"
     )
-    ap.add_argument("--out", default="results/gpu.json")
+    ap.add_argument("--out", default="results/speed/gpu.json")
     args = ap.parse_args()
     device = "cuda" if torch.cuda.is_available() else "cpu"
     name = "toy" if args.toy else "paper"

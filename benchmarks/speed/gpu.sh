@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The prepared GPU check (issue 19), for a lent machine with nothing but its own PyTorch:
 #   run(command="bash benchmarks/speed/gpu.sh $OUT/gpu.json", timeout_s=540)
-# then copy the returned gpu.json to results/gpu.json and commit it. Under 8 minutes on
+# then copy the returned gpu.json to results/speed/gpu.json and commit it. Under 8 minutes on
 # one H100: the paper preset trained 200 steps in bf16 and in fp32 (step time, memory),
 # one CEM iteration and one BC call at batch 1, eager, under torch.compile
 # (mode="reduce-overhead": CUDA graphs) and with plan.compile (the library's compiled
@@ -12,4 +12,4 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 export PYTHONPATH="src${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || true
-timeout 480 python3 benchmarks/speed/gpu.py --compile --train-steps 200 --out "${1:-results/gpu.json}"
+timeout 480 python3 benchmarks/speed/gpu.py --compile --train-steps 200 --out "${1:-results/speed/gpu.json}"

@@ -8,7 +8,7 @@ units) at the thread count the training uses, then the paper predictor's forward
 backward itself (`train_throughput.py`'s measurement) in the same run, so that its rate
 reads against what this machine can do at all.
 
-    python benchmarks/speed/matmul_ceiling.py --out results/matmul-ceiling.json
+    python benchmarks/speed/matmul_ceiling.py --out results/speed/matmul-ceiling.json
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def predictor_against_ceiling(shapes: dict, labels: list[str], repeats: int) -> 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="results/matmul-ceiling.json")
+    ap.add_argument("--out", default="results/speed/matmul-ceiling.json")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--threads", type=int, default=2, help="torch threads (training uses 2)")
     ap.add_argument("--scale", type=float, default=1.0, help="shrink every size (tests)")

@@ -147,7 +147,7 @@ def main() -> None:
     ap.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--episodes", type=int, nargs="+", default=[1])
-    ap.add_argument("--out", default="results/planning.json")
+    ap.add_argument("--out", default="results/speed/planning.json")
     ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     args = parse_args(ap)
     flags = cpu_flags()

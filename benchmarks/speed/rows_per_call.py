@@ -4,7 +4,8 @@
 rollout, the predictor in the given precision, random weights; `rows` caps the
 rows of one predictor call (the policy uses CPU_ROWS_PER_CALL on a CPU).
 
-    python benchmarks/speed/rows_per_call.py [--rows 3000 15000] [--out results/rows-per-call.json]
+    python benchmarks/speed/rows_per_call.py [--rows 3000 15000] \
+        [--out results/speed/rows-per-call.json]
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def main() -> None:
     ap.add_argument("--rows", type=int, nargs="+", default=[3000, 15000])
     ap.add_argument("--precision", default="bf16", choices=["fp32", "bf16"])
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--out", default="results/rows-per-call.json")
+    ap.add_argument("--out", default="results/speed/rows-per-call.json")
     args = ap.parse_args()
     call, _, plan = cem_iteration(args.preset, args.episodes, args.precision)
     rows = {}

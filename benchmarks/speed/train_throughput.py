@@ -2,7 +2,7 @@
 fp32 and bf16, this code against an earlier commit's, measured in one run.
 
     python benchmarks/speed/train_throughput.py [--baseline 86e8a84] [--rounds 3] [--repeats 5]
-        [--out results/train-throughput.json] [--bf16]
+        [--out results/speed/train-throughput.json] [--bf16]
 
 bf16 is timed only on a CPU with bf16 matrix units (`--bf16` forces it): elsewhere it
 is emulated two orders of magnitude slower than fp32 and the run takes hours.
@@ -299,7 +299,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--baseline", default=None, help="a commit to time beside this code")
     ap.add_argument("--rounds", type=int, default=1, help="before/after pairs, alternating")
-    ap.add_argument("--out", default="results/train-throughput.json")
+    ap.add_argument(
+        "--after", default=None, help="the later commit (default: this checkout's code)"
+    )
+    ap.add_argument("--out", default="results/speed/train-throughput.json")
     ap.add_argument("--bf16", action="store_true", help="time bf16 even without bf16 units")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--precisions", nargs="+", default=None, help=argparse.SUPPRESS)
@@ -324,10 +327,14 @@ def main() -> None:
         worker = None
         if args.baseline:
             worker = stack.enter_context(baseline_worker(args.baseline, args.repeats, labels))
+        # a recorded comparison is remade with the code it recorded (its own worktree)
+        later = None
+        if args.after:
+            later = stack.enter_context(baseline_worker(args.after, args.repeats, labels))
         for _ in range(args.rounds):  # alternating, so a drift of the host hits both
             if worker:
                 before.append(worker())
-            after.append(measure(args.repeats, labels))
+            after.append(later() if later else measure(args.repeats, labels))
     if before:
         doc["before"] = median_round(before)
         doc["before_rounds"] = before

@@ -2,7 +2,7 @@
 
     python benchmarks/speed/train_wall.py --baseline 52caa8e --data data/tworoom-cpu.h5 \
         [--after REV] [--steps 5000] [--chunk 500] [--seed 11] \
-        [--out results/tworoom-train-wall.json]
+        [--out results/speed/tworoom-train-wall.json]
     python benchmarks/speed/train_wall.py --continue [--after REV]   # a stopped one, from --out
 
 Both runs are `qantara train --preset cpu --steps STEPS --seed SEED --resume` of their
@@ -108,7 +108,7 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=500)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--runs", default="runs/train-wall", help="where both runs are kept")
-    ap.add_argument("--out", default="results/tworoom-train-wall.json")
+    ap.add_argument("--out", default="results/speed/tworoom-train-wall.json")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--run", default=None, help=argparse.SUPPRESS)
     ap.add_argument(

@@ -9,7 +9,7 @@ alternating the variants so that machine drift hits them alike; it also records 
 logged step time of every run in `--logged` with the host CPU its results name.
 
     python benchmarks/speed/trained_step.py --run runs/reacher-cpu-s22 --data data/reacher-cpu.h5 \
-        --out results/trained-step.json
+        --out results/speed/trained-step.json
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ for each version, with after / before.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shlex
@@ -50,6 +51,9 @@ def median_leaves(runs: list[dict]) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--baseline", required=True, help="the earlier commit")
+    ap.add_argument(
+        "--after", default=None, help="the later commit (default: this checkout's code)"
+    )
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--out", required=True)
     ap.add_argument("script", nargs=argparse.REMAINDER, help="-- SCRIPT.py [its arguments]")
@@ -61,8 +65,12 @@ def main() -> None:
     from tqdm import tqdm
 
     runs = {"before": [], "after": []}
-    with worktree(args.baseline) as (sha, tree):
-        srcs = {"before": tree / "src", "after": HERE.parents[1] / "src"}
+    with contextlib.ExitStack() as stack:
+        sha, tree = stack.enter_context(worktree(args.baseline))
+        after_src = HERE.parents[1] / "src"
+        if args.after:  # a recorded comparison is remade with the code it recorded
+            after_src = stack.enter_context(worktree(args.after))[1] / "src"
+        srcs = {"before": tree / "src", "after": after_src}
         for k, src in srcs.items():  # each version imports its own package
             probe = [sys.executable, "-c", "import qantara; print(qantara.__file__)"]
             env = {**os.environ, "PYTHONPATH": str(src)}

@@ -10,7 +10,7 @@
 #
 # Reacher's training collector is `mixed` (each episode expert or uniform random, half each):
 # on starts of a third collector seed (778) CEM reached 82% from it against 20% from expert
-# episodes alone (results/validation/), since the planner's cost must rank actions the expert
+# episodes alone (results/archive/former-envs/validation/), since the planner's cost must rank actions the expert
 # never takes. The other envs train on their scripted expert. Reacher's recipe also weighs
 # the state loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the
 # data's env): CEM 76 / 72 against 22 / 32 for seeds 22 / 33 on the same seed-778 starts.
@@ -77,7 +77,7 @@ $Q train --data "$D/$TRAIN.h5" --preset cpu --model "$MODEL" --steps "$STEPS" --
   --train.keep_every 1000 --resume "${EXTRA[@]}" > "$RUN.summary.json"
 cp "$RUN.summary.json" "$R/suite/$NAME-train.json"  # its wall time, for the suite table
 # the shipped weights, evaluated as shipped: predictor (and decoder) stored in float16, the
-# encoder in float32 (results/export-precision.json: float16 rounding moves the encoder's
+# encoder in float32 (results/archive/former-envs/export-precision.json: float16 rounding moves the encoder's
 # latents far more than the predictor's outputs). FLOAT16="" ships all float32, as the
 # first cells were.
 FLOAT16=${FLOAT16-predictor decoder}

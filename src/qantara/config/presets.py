@@ -15,15 +15,17 @@ from .schema import Config, ObjectiveConfig, PlanConfig, TrainConfig
 # One `cpu` preset serves all four environments (64 px, frameskip 5, batch 64, 5000 steps,
 # the per-env CEM iterations of ENV_PLAN_DEFAULTS); what differs per environment is data,
 # set in benchmarks/suite/suite_run.sh, and the few keys of ENV_CPU_OVERRIDES. Measured reasons
-# (results/suite/, 3 eval seeds x 50):
+# (on the former environments: results/archive/former-envs/suite/, 3 eval seeds x 50):
 # - tworoom: CEM 100 / BC 58 / video-inverse 63 against targets 90 / 50 / 50.
 # - pusht: 75 / 64 / 69 against 70 / 50 / 50, CEM at SPEC's 30 iterations.
 # - reacher: CEM 17 on expert episodes with model error 84% on the same starts
-#   (results/model-vs-planner-reacher-expert.json); the same preset on expert + random
-#   episodes reached 73 (82 on collector-seed-778 starts) with seed 11: the expert data's
-#   action coverage was the limit. Seeds 22 and 33 reached only 27 and 28 on that data
-#   (model error 66% for seed 22, flat from step 3000: results/curve-reacher-s22-steps.json,
-#   run as reacher-wstate3), hence Reacher's override below.
+#   (results/archive/former-envs/model-vs-planner-reacher-expert.json); the same preset
+#   on expert + random episodes reached 73 (82 on collector-seed-778 starts) with seed
+#   11: the expert data's action coverage was the limit. Seeds 22 and 33 reached only 27
+#   and 28 on that data
+#   (model error 66% for seed 22, flat from step 3000:
+#   results/archive/former-envs/curve-reacher-s22-steps.json, run as reacher-wstate3),
+#   hence Reacher's override below.
 # - cube: 74 / 53 / 53 against 70 / 50 / 50, from 1000 episodes rendered one row in five
 #   (the rows clips read at frameskip 5); 60 of 150 starts were already solved, and on
 #   the others BC and video-inverse reach ~21%: the next thing to measure there.
@@ -36,11 +38,12 @@ from .schema import Config, ObjectiveConfig, PlanConfig, TrainConfig
 # - reacher: objective.w_state 1 (LeWM's weight on the latent loss, against SPEC's 3), the
 #   only change tried that moved seeds 22 and 33 (a lower lr did not: 28 against 22). CEM
 #   on 50 of the 778 starts, w_state 3 -> 1: seed 22 22 -> 76, seed 33 32 -> 72 (which
-#   decided it), seed 11 82 -> 64 (trained after; results/validation/
+#   decided it), seed 11 82 -> 64 (trained after; results/archive/former-envs/validation/
 #   reacher-{wstate3,wstate1}-cpu-s*-val778.json). Their SIGReg term over steps 4500-5000
 #   is 1.65, near LeWM's 1.49-1.52 on the same data and far from 3.20-3.24 at w_state 3
-#   (results/validation/loss-windows.json, results/loss-windows.json). The suite's three
-#   Reacher cells: CEM 64.0 +- 5.8 against 42.7 +- 21.2 at w_state 3 (target 60).
+#   (results/archive/former-envs/validation/loss-windows.json and loss-windows.json beside
+#   it). The suite's three Reacher cells: CEM 64.0 +- 5.8 against 42.7 +- 21.2 at w_state 3
+#   (target 60).
 ENV_CPU_OVERRIDES: dict[str, dict[str, dict[str, object]]] = {
     "reacher": {"objective": {"w_state": 1.0}},
 }
@@ -66,7 +69,7 @@ def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
             preset="cpu",
             # a stride-4 stem then 32-64-128: 2x faster than the stride-2 16-32-64-128
             # stack it replaced, whose 32 px feature maps cost most of the step
-            # (results/train-throughput.json, encoder_candidates_cpu)
+            # (results/speed/train-throughput.json, encoder_candidates_cpu)
             encoder=EncoderConfig(
                 kind="cnn",
                 image_size=64,
@@ -76,7 +79,7 @@ def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
                 projector_hidden=512,
             ),
             # the encoder's mirror, 32 decoded frames a step: ~5% of a step, a fifth of SPEC's
-            # decoder (results/train-throughput.json, decoder_candidates_cpu)
+            # decoder (results/speed/train-throughput.json, decoder_candidates_cpu)
             decoder=DecoderConfig(kind="transpose", channels=(128, 64, 32), frames=32),
             predictor=PredictorConfig(
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512

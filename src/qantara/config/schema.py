@@ -62,11 +62,11 @@ class TrainConfig:
     seed: int = 11  # seeds weights, batches and every noise draw
     # autocast of the forward (weights and optimiser stay fp32): auto = bf16 on CUDA, fp32
     # on CPUs, where bf16 follows the fp32 curve but was not shown faster
-    # (results/bf16-training.json)
+    # (results/speed/bf16-training.json)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     # the predictor's attention in training: the library's fused kernel (flash attention on
     # CUDA) or explicit scores with autograd's backward; auto = fused on CUDA, explicit on a
-    # CPU, the faster there (results/attention-kernels.json)
+    # CPU, the faster there (results/speed/attention-kernels.json)
     attention_kernel: Literal["auto", "explicit", "fused"] = "auto"
 
 
@@ -97,7 +97,7 @@ class PlanConfig:
     # on CUDA and on CPUs with bf16 matrix units, else fp32)
     # Qantara's predictor's blocks through inductor (infer/compiled.py; the baselines run
     # eager), its code cached on disk: opt-in, as it pays on some CPUs only
-    # (results/compile-cpu.json)
+    # (results/speed/compile-cpu.json)
     compile: bool = False
 
     def resolved(self, env: str | None) -> PlanConfig:

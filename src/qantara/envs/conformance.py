@@ -4,7 +4,7 @@ The same start states and action sequences step both implementations; we
 measure the largest state divergence, the steps whose success flags differ and
 the frames' mean absolute difference at 224 px and at the training size.
 `run(env, sequences)` gives those figures; the tests assert them and
-benchmarks/data/conformance.py writes them to results/conformance.json.
+benchmarks/data/conformance.py writes them to results/data/conformance.json.
 
 stable-worldmodel is a test-only dependency (Makefile: `pip install --no-deps
 stable-worldmodel==0.1.1` plus loguru).
@@ -290,7 +290,7 @@ def run(
 
 
 def summary(seqs: list[Sequence]) -> dict:
-    """The figures results/conformance.json records for one environment."""
+    """The figures results/data/conformance.json records for one environment."""
     worst = [max(s.divergence) for s in seqs]
     firsts = [s.first_divergence for s in seqs if s.first_divergence is not None]
     sizes = sorted({k for s in seqs for k in s.frame_diff})

@@ -5,7 +5,7 @@ scene (4096 shadow map, 4x multisampling, 185k-triangle arm meshes, the arm
 translucent as in its visual envs) rendered at 224 px, then resized to the
 model's size with PIL's bilinear filter as stable-worldmodel's pipeline does.
 Rendering is this environment's cost on a CPU, so a `fast` look stays as an
-option for collection speed (results/collect-looks.json): shadow map 1024, no
+option for collection speed (results/data/collect-looks.json): shadow map 1024, no
 multisampling, arm meshes simplified once from the ones the installed ogbench
 ships (duplicate vertices merged first, then quadric decimation to about a
 quarter of the faces, cached under $QANTARA_CACHE, default ~/.cache/qantara),

@@ -15,7 +15,7 @@ settings rendered at 224 px, then resized to the model's size with PIL's
 bilinear filter as its data pipeline does. `fast` renders straight at the
 model's size with no shadows, no multisampling and no floor reflection (edges
 aliased, no shadow on the floor): a collection-speed option, measured in
-results/collect-looks.json.
+results/data/collect-looks.json.
 """
 
 from __future__ import annotations

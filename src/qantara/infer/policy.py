@@ -111,7 +111,7 @@ class CEMPlanning(Paradigm):
         cache = build_cache(pred, z, a) if self.cached else None
         # on a CPU, calls of ~3000 rows keep the working set in cache: one CEM iteration
         # over 50 episodes x 300 candidates measured 1.28x faster than in one 15,000-row
-        # call (results/rows-per-call.json)
+        # call (results/archive/former-envs/rows-per-call.json)
         on_cpu = z.device.type == "cpu"
         rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows
         per_call = max(1, rows_per_call // N)  # episodes per predictor call

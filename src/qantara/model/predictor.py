@@ -139,7 +139,7 @@ class Attention(nn.Module):
         """Explicit scores, a few keys per query: they beat the fused kernel's per-row
         overhead on a CPU, and the split passes share one score matrix. A cached prefix
         is joined to this call's keys and values first: one product each way instead of
-        two, and no scores to join (`results/planning-joined-prefix.json`)."""
+        two, and no scores to join (`results/speed/planning-joined-prefix.json`)."""
         if prefix is not None:
             B = k.shape[0]
             k = torch.cat([prefix[0].expand(B, -1, -1, -1), k], 2)
