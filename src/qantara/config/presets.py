@@ -93,8 +93,10 @@ def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
 
 
 def _baseline(cfg: Config, model: str) -> Config:
-    """A baseline on the preset's encoder, its predictor sized to a parameter count close
-    to Qantara's at that scale (paper ~15.3M against 15.25M, cpu ~1.6M against 1.54M)."""
+    """A baseline on the preset's encoder. LeWM as its release configures it (predictor
+    depth 6, 16 heads x 64, MLP 2048, projector 2048, dropout 0.1, lr 5e-5 at batch 128),
+    scaled for `cpu` as Qantara's predictor is (depth 4, 4 x 32 heads, MLP 512). GCBC's
+    transformer is sized near Qantara's parameter count (paper ~15.3M, cpu ~1.6M)."""
     paper = cfg.preset == "paper"
     D, A = cfg.predictor.latent_dim, cfg.predictor.action_dim
     if paper:
@@ -105,10 +107,11 @@ def _baseline(cfg: Config, model: str) -> Config:
         size["head_hidden"] = 512
     cfg.model = model
     if model == "lewm":
-        # SPEC: dropout 0.1, lr 5e-5 at paper scale; the cpu preset scales it as Qantara's
-        # cpu lr is scaled from the paper's (1e-3 / 3e-4)
-        cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, dropout=0.1, **size)
+        lewm = {**size, "depth": 6 if paper else 4}  # the release's depth, scaled as Qantara's
+        cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, dropout=0.1, **lewm)
         cfg.objective = dataclasses.replace(cfg.objective, w_state=1.0, w_action=0.0)
+        # the cpu lr is scaled from the paper's as Qantara's is (1e-3 / 3e-4); a sweep on
+        # validation starts is to measure it
         cfg.train.lr = 5e-5 if paper else 5e-5 * (1e-3 / 3e-4)
     elif model == "gcbc":
         cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, **size)

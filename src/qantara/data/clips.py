@@ -142,20 +142,35 @@ class ClipDataset(torch.utils.data.Dataset):
         out[order] = data[inv]
         return out.reshape(rows.shape + data.shape[1:])
 
-    def frame_rows(self, starts: np.ndarray) -> np.ndarray:
-        """(n, T) rows of the clip frames, (n, T+1) with the goal frame last."""
+    def frame_rows(self, starts: np.ndarray, goal_offsets=None) -> np.ndarray:
+        """(n, T) rows of the clip frames, (n, T+1) with the goal frame last: `goal_offsets`
+        rows (default goal_after) after the current frame, at most goal_after."""
         rows = starts[:, None] + self.fs * np.arange(self.T)[None]
         if self.goal_after:
-            goal = starts + (self.T - 2) * self.fs + self.goal_after
+            ahead = self.goal_after if goal_offsets is None else np.asarray(goal_offsets)
+            if np.any(ahead < 1) or np.any(ahead > self.goal_after):
+                raise ValueError(f"goal offsets must lie in [1, {self.goal_after}]")
+            goal = starts + (self.T - 2) * self.fs + ahead
             rows = np.concatenate([rows, goal[:, None]], 1)
         return rows
 
-    def batch(self, index) -> dict[str, torch.Tensor]:
-        """Vectorised gather of clips `index` (array of clip ids)."""
+    def goal_offsets(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Hindsight goal distances, GCSL-style: uniform over the distances a goal-conditioned
+        policy is queried at in evaluation (the goal fixed, one query per action token:
+        frameskip, 2 x frameskip, ..., goal_after env steps ahead), which are also rows
+        every dataset that renders one row in `frameskip` holds."""
+        choices = np.arange(self.fs, self.goal_after + 1, self.fs)
+        if len(choices) == 0 or choices[-1] != self.goal_after:
+            choices = np.arange(1, self.goal_after + 1)
+        return rng.choice(choices, size=n)
+
+    def batch(self, index, goal_offsets=None) -> dict[str, torch.Tensor]:
+        """Vectorised gather of clips `index` (array of clip ids); `goal_offsets` per clip
+        (with goal_after), else every goal goal_after rows ahead."""
         s = self.starts[np.asarray(index)]
         act_rows = s[:, None] + np.arange((self.T - 1) * self.fs)[None]
         action = self.action[act_rows].reshape(len(s), self.T - 1, self.fs * self.action_dim)
-        pixels = self._pixel_rows(self.frame_rows(s))
+        pixels = self._pixel_rows(self.frame_rows(s, goal_offsets))
         frames = np.ascontiguousarray(pixels[:, : self.T])
         out = {"pixels": torch.from_numpy(frames), "action": torch.from_numpy(action)}
         if self.goal_after:

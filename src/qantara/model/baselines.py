@@ -1,14 +1,20 @@
 """The paper's baselines on Qantara's encoder: LeWM's predictor and goal-conditioned BC.
 
-LeWM (SPEC section 2): one token per frame, learned absolute positions, frame-causal
-attention, AdaLN-zero modulation from an embedding of the frame's action, dropout; the
-output at frame t predicts z_{t+1}, trained teacher-forced with MSE. It plans with CEM
+LeWM as its release ships it (SPEC section 2; the release's `module.py`): one token per
+frame plus learned absolute positions (`randn`), frame-causal attention, each block a
+LayerNorm without affine + AdaLN-zero modulation from the frame's action embedding, an
+attention that starts with its own affine LayerNorm (qkv without bias, output Linear +
+Dropout) and a feed-forward that starts with a LayerNorm (two Dropouts), a final
+LayerNorm, then the projector MLP with BatchNorm. The action embedder is a 1x1 Conv1d
+over the action token's stacked actions, then Linear to 4 x width, SiLU, Linear. The
+output at frame t predicts z_{t+1}, trained teacher-forced with MSE; it plans with CEM
 through its own rollout, one call per horizon step.
 
-GCBC: the same context as Qantara's BC (the current latent, the two before it and the
-executed action tokens between them) plus the latent of a goal frame 25 steps after the
-current one (hindsight relabelling); a small transformer reads them and regresses the
-next action token.
+GCBC: the context of Qantara's BC (the current latent, up to two before it and the
+executed action tokens between them) and the latent of a goal frame later in the same
+episode (hindsight relabelling, GCSL-style: the offset and the context length are drawn
+per training step); a small transformer conditioned on the goal reads them and regresses
+the next action token.
 """
 
 from __future__ import annotations
@@ -21,43 +27,69 @@ from .layers import mlp_bn_head, rms_norm
 from .predictor import PredictorConfig
 
 
-class CausalSelfAttention(nn.Module):
+class ReleaseAttention(nn.Module):
+    """LeWM's attention: affine LayerNorm first, qkv without bias, output Linear + Dropout."""
+
     def __init__(self, cfg: PredictorConfig):
         super().__init__()
-        self.h, self.dh = cfg.heads, cfg.head_dim
-        self.qkv = nn.Linear(cfg.width, 3 * cfg.heads * cfg.head_dim)
-        self.out = nn.Linear(cfg.heads * cfg.head_dim, cfg.width)
-        self.dropout = cfg.dropout
+        inner = cfg.heads * cfg.head_dim
+        self.h, self.dropout = cfg.heads, cfg.dropout
+        self.norm = nn.LayerNorm(cfg.width)
+        self.to_qkv = nn.Linear(cfg.width, 3 * inner, bias=False)
+        self.to_out = nn.Sequential(nn.Linear(inner, cfg.width), nn.Dropout(cfg.dropout))
 
     def forward(self, x: torch.Tensor, causal: bool) -> torch.Tensor:
         B, N, _ = x.shape
-        q, k, v = self.qkv(x).view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4).unbind(0)
+        q, k, v = (
+            t.view(B, N, self.h, -1).transpose(1, 2) for t in self.to_qkv(self.norm(x)).chunk(3, -1)
+        )
         p = self.dropout if self.training else 0.0
         o = F.scaled_dot_product_attention(q, k, v, dropout_p=p, is_causal=causal)
-        return self.out(o.transpose(1, 2).reshape(B, N, -1))
+        return self.to_out(o.transpose(1, 2).reshape(B, N, -1))
 
 
-class ConditionedBlock(nn.Module):
-    """Pre-norm transformer block with AdaLN-zero modulation from a per-token condition."""
+class ReleaseBlock(nn.Module):
+    """LeWM's block: LayerNorm (no affine) + AdaLN-zero modulation around the attention and
+    the feed-forward (which starts with its own LayerNorm and has two Dropouts)."""
 
     def __init__(self, cfg: PredictorConfig):
         super().__init__()
-        self.attn = CausalSelfAttention(cfg)
+        W = cfg.width
+        self.attn = ReleaseAttention(cfg)
         self.mlp = nn.Sequential(
-            nn.Linear(cfg.width, cfg.mlp_dim),
+            nn.LayerNorm(W),
+            nn.Linear(W, cfg.mlp_dim),
             nn.GELU(),
             nn.Dropout(cfg.dropout),
-            nn.Linear(cfg.mlp_dim, cfg.width),
+            nn.Linear(cfg.mlp_dim, W),
             nn.Dropout(cfg.dropout),
         )
-        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, 6 * cfg.width))
+        self.norm1 = nn.LayerNorm(W, elementwise_affine=False, eps=1e-6)
+        self.norm2 = nn.LayerNorm(W, elementwise_affine=False, eps=1e-6)
+        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(W, 6 * W))
         nn.init.zeros_(self.ada[1].weight)
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x: torch.Tensor, cond: torch.Tensor, causal: bool) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, causal: bool = True) -> torch.Tensor:
         sh1, sc1, g1, sh2, sc2, g2 = self.ada(cond).chunk(6, dim=-1)
-        x = x + g1 * self.attn(rms_norm(x) * (1 + sc1) + sh1, causal)
-        return x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
+        x = x + g1 * self.attn(self.norm1(x) * (1 + sc1) + sh1, causal)
+        return x + g2 * self.mlp(self.norm2(x) * (1 + sc2) + sh2)
+
+
+class ActionEmbedder(nn.Module):
+    """LeWM's `Embedder`: a 1x1 Conv1d over an action token's stacked actions, then an MLP
+    to 4 x width and back to width."""
+
+    def __init__(self, action_dim: int, width: int, mlp_scale: int = 4):
+        super().__init__()
+        self.patch_embed = nn.Conv1d(action_dim, action_dim, kernel_size=1)
+        self.embed = nn.Sequential(
+            nn.Linear(action_dim, mlp_scale * width), nn.SiLU(), nn.Linear(mlp_scale * width, width)
+        )
+
+    def forward(self, a: torch.Tensor) -> torch.Tensor:
+        """(B, T, A) -> (B, T, width)."""
+        return self.embed(self.patch_embed(a.transpose(1, 2)).transpose(1, 2))
 
 
 class LeWMPredictor(nn.Module):
@@ -66,10 +98,13 @@ class LeWMPredictor(nn.Module):
     def __init__(self, cfg: PredictorConfig, max_frames: int):
         super().__init__()
         self.cfg, W = cfg, cfg.width
-        self.z_in = nn.Linear(cfg.latent_dim, W)
-        self.pos = nn.Parameter(torch.randn(1, max_frames, W) * 0.02)
-        self.action_emb = nn.Sequential(nn.Linear(cfg.action_dim, W), nn.SiLU(), nn.Linear(W, W))
-        self.blocks = nn.ModuleList(ConditionedBlock(cfg) for _ in range(cfg.depth))
+        # the release's predictor works at the latent's width; a narrower or wider predictor
+        # (the cpu preset's) reads and writes latents through a projection
+        self.z_in = nn.Identity() if cfg.latent_dim == W else nn.Linear(cfg.latent_dim, W)
+        self.pos = nn.Parameter(torch.randn(1, max_frames, W))
+        self.action_emb = ActionEmbedder(cfg.action_dim, W)
+        self.blocks = nn.ModuleList(ReleaseBlock(cfg) for _ in range(cfg.depth))
+        self.norm = nn.LayerNorm(W)
         self.head = mlp_bn_head(W, cfg.head_hidden, cfg.latent_dim, zero_last=False)
 
     def forward(self, z: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -77,13 +112,13 @@ class LeWMPredictor(nn.Module):
         n = z.shape[1]
         if n > self.pos.shape[1]:
             raise ValueError(f"LeWM predictor takes at most {self.pos.shape[1]} frames, got {n}")
-        dt = self.z_in.weight.dtype  # inputs follow the weights (a bf16 copy for inference)
+        dt = self.pos.dtype  # inputs follow the weights (a bf16 copy for inference)
         z, actions = z.to(dt), actions.to(dt)
         x = self.z_in(z) + self.pos[:, :n]
         cond = self.action_emb(actions)
         for blk in self.blocks:
             x = blk(x, cond, causal=True)
-        return self.head(rms_norm(x))
+        return self.head(self.norm(x))
 
 
 def lewm_rollout(
@@ -107,12 +142,40 @@ def lewm_rollout(
     return z[:, -1]
 
 
+class ConditionedBlock(nn.Module):
+    """Pre-norm transformer block with AdaLN-zero modulation from a per-token condition."""
+
+    def __init__(self, cfg: PredictorConfig):
+        super().__init__()
+        self.h, self.dh = cfg.heads, cfg.head_dim
+        self.qkv = nn.Linear(cfg.width, 3 * cfg.heads * cfg.head_dim)
+        self.out = nn.Linear(cfg.heads * cfg.head_dim, cfg.width)
+        self.mlp = nn.Sequential(
+            nn.Linear(cfg.width, cfg.mlp_dim), nn.GELU(), nn.Linear(cfg.mlp_dim, cfg.width)
+        )
+        self.ada = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, 6 * cfg.width))
+        nn.init.zeros_(self.ada[1].weight)
+        nn.init.zeros_(self.ada[1].bias)
+
+    def attend(self, x: torch.Tensor) -> torch.Tensor:
+        B, N, _ = x.shape
+        q, k, v = self.qkv(x).view(B, N, 3, self.h, self.dh).permute(2, 0, 3, 1, 4).unbind(0)
+        o = F.scaled_dot_product_attention(q, k, v)
+        return self.out(o.transpose(1, 2).reshape(B, N, -1))
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        sh1, sc1, g1, sh2, sc2, g2 = self.ada(cond).chunk(6, dim=-1)
+        x = x + g1 * self.attend(rms_norm(x) * (1 + sc1) + sh1)
+        return x + g2 * self.mlp(rms_norm(x) * (1 + sc2) + sh2)
+
+
 class GCBCPolicy(nn.Module):
     """Context latents, the actions between them and a goal latent -> the next action token.
 
     Tokens: each context latent (position counted back from the current frame), each
     executed action token between them, the goal and a query token whose output is read;
-    attention is over all of them (everything is observed)."""
+    attention is over all of them (everything is observed). Every block is modulated by the
+    goal's embedding (AdaLN-zero), so each of its parameters learns from the goal."""
 
     def __init__(self, cfg: PredictorConfig, max_context: int):
         super().__init__()
@@ -123,7 +186,6 @@ class GCBCPolicy(nn.Module):
         self.z_pos = nn.Parameter(torch.randn(max_context, W) * 0.02)
         self.a_pos = nn.Parameter(torch.randn(max(max_context - 1, 1), W) * 0.02)
         self.query = nn.Parameter(torch.randn(W) * 0.02)
-        self.cond = nn.Parameter(torch.zeros(W))  # AdaLN input: one learned condition
         self.blocks = nn.ModuleList(ConditionedBlock(cfg) for _ in range(cfg.depth))
         self.head = nn.Sequential(
             nn.Linear(W, cfg.head_hidden), nn.GELU(), nn.Linear(cfg.head_hidden, cfg.action_dim)
@@ -139,9 +201,10 @@ class GCBCPolicy(nn.Module):
         parts = [self.z_in(z) + self.z_pos[back]]
         if h > 1:
             parts.append(self.a_in(a) + self.a_pos[back[1:]])
-        parts += [self.goal_in(z_goal)[:, None], self.query.expand(B, 1, -1)]
+        goal = self.goal_in(z_goal)[:, None]
+        parts += [goal, self.query.expand(B, 1, -1)]
         x = torch.cat(parts, 1)
-        cond = self.cond.expand_as(x)
+        cond = goal.expand_as(x)
         for blk in self.blocks:
-            x = blk(x, cond, causal=False)
+            x = blk(x, cond)
         return self.head(rms_norm(x[:, -1]))

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from tqdm import tqdm
@@ -228,7 +229,12 @@ def train(
     plan = BatchPlan(len(ds), tc.batch_size, tc.seed)
 
     def read(step: int) -> dict[str, torch.Tensor]:
-        return ds.batch(plan.indices(step)[rank * local_b : (rank + 1) * local_b])
+        mine = slice(rank * local_b, (rank + 1) * local_b)
+        offsets = None
+        if goal_after:  # hindsight goal distances of the global batch, fixed by (seed, step)
+            rng = np.random.default_rng([tc.seed, step, 1])
+            offsets = ds.goal_offsets(tc.batch_size, rng)[mine]
+        return ds.batch(plan.indices(step)[mine], offsets)
 
     # the next batches are read in a background thread while this step computes
     loader = Prefetcher(read, start, end, pin=str(device).startswith("cuda"))

@@ -172,9 +172,9 @@ def baseline_losses(module, z, batch, cfg: Config, g, world: int) -> dict:
     """The baselines' terms on the same encoder, with the same SIGReg.
 
     lewm: teacher-forced MSE of the prediction of z_{t+1} from z_<=t and a_<=t (loss_z);
-    gcbc: MSE of the action token after the context's last frame, from the context and
-    the goal latent 25 steps later (loss_a). Both are means over examples, so data
-    parallelism averages them like the global batch (equal local batches).
+    gcbc: MSE of the action token after the context's last frame, from the last 1..h
+    context latents and a hindsight goal latent (loss_a). Both are means over examples, so
+    data parallelism averages them like the global batch (equal local batches).
     """
     ocfg, pred = cfg.objective, module.predictor
     if cfg.model == "gcbc":
@@ -194,7 +194,10 @@ def baseline_losses(module, z, batch, cfg: Config, g, world: int) -> dict:
             terms["decoder"] = dec
     elif cfg.model == "gcbc":
         h = z.shape[1] - 1  # context: every frame but the last; target: the action after it
-        a_hat = pred(z[:, :h], batch["action"][:, : h - 1], z_goal)
+        # the context's length drawn per step in 1..h, as evaluation starts every episode
+        # with one latent, then two, then h (the same draw on every rank: g is the step's)
+        c = int(torch.randint(1, h + 1, (1,), generator=g))
+        a_hat = pred(z[:, h - c : h], batch["action"][:, h - c : h - 1], z_goal)
         terms["loss_a"] = (a_hat.float() - batch["action"][:, h - 1].float()).pow(2).mean()
         loss = ocfg.w_action * terms["loss_a"]
     else:
