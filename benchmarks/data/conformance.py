@@ -13,8 +13,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
-from _timing import write_result
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+from _timing import write_result  # noqa: E402
 
 from qantara.envs import conformance
 

@@ -13,9 +13,12 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
-from _timing import median_seconds, write_result
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+from _timing import median_seconds, write_result  # noqa: E402
 
 from qantara import envs
 
