@@ -1,10 +1,12 @@
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from qantara.errors import ConfigError
 from qantara.eval import protocol
 from qantara.eval.protocol import run_episodes, sample_starts
 from qantara.infer.cem import cem
@@ -639,3 +641,66 @@ def test_bridge_off_cem_shares_one_source_draw_across_an_episodes_candidates():
         assert torch.equal(per_episode, per_episode[:, :, :1].expand_as(per_episode))
         assert not torch.allclose(per_episode[:, 0, 0], per_episode[:, 1, 0])
         torch.testing.assert_close(src, seen[0])  # the same draw in every iteration
+
+
+def _goal_aware(name, model, cfg, **plan):
+    from qantara.infer.policy import PARADIGMS
+
+    cfg.plan = dataclasses.replace(cfg.plan, horizon=3, candidates=16, elites=4, **plan)
+    return PARADIGMS[name](model, cfg.plan.resolved(None), cached=True)
+
+
+@pytest.mark.parametrize("name", ["bc_rank", "bc_cem"])
+def test_goal_aware_bc_plans_a_chunk_per_episode_and_the_goal_changes_it(name):
+    model, cfg = _random_model(4)
+    par = _goal_aware(name, model, cfg, proposals=8, refine_iterations=2, iterations=2)
+    E, A, D = 3, cfg.predictor.action_dim, cfg.predictor.latent_dim
+    g = torch.Generator().manual_seed(0)
+    z, a = torch.randn(E, 3, D, generator=g), torch.randn(E, 2, A, generator=g)
+    goals = torch.randn(2, E, D, generator=g) * 3
+    with torch.no_grad():
+        out = [par.tokens(z, a, goal, torch.Generator().manual_seed(5)) for goal in goals]
+        again = par.tokens(z, a, goals[0], torch.Generator().manual_seed(5))
+    assert out[0].shape == (E, 3, A) and torch.isfinite(out[0]).all()
+    assert par.context_frames == 3 and par.needs_goal
+    torch.testing.assert_close(out[0], again)  # the same draws, the same plan
+    assert not torch.allclose(out[0], out[1])  # another goal, another choice
+
+
+def test_bc_rank_executes_the_proposal_ending_nearest_the_goal():
+    model, cfg = _random_model(4)
+    par = _goal_aware("bc_rank", model, cfg, proposals=6)
+    E, A, D = 2, cfg.predictor.action_dim, cfg.predictor.latent_dim
+    z, a = torch.randn(E, 3, D), torch.randn(E, 2, A)
+    with torch.no_grad():
+        chunks, ends = par.proposals(z, a, torch.Generator().manual_seed(1), torch.arange(E))
+        goal = ends[:, 4] + 1e-3  # proposal 4 ends (nearly) at the goal
+        chosen = par.tokens(z, a, goal, torch.Generator().manual_seed(1))
+    assert chunks.shape == (E, 6, 3, A) and ends.shape == (E, 6, D)
+    torch.testing.assert_close(chosen, chunks[:, 4])
+
+
+def test_bc_cem_with_no_iterations_returns_the_bc_proposals_mean():
+    model, cfg = _random_model(4)
+    par = _goal_aware("bc_cem", model, cfg, proposals=5, refine_iterations=0)
+    E, A, D = 2, cfg.predictor.action_dim, cfg.predictor.latent_dim
+    z, a, goal = torch.randn(E, 3, D), torch.randn(E, 2, A), torch.randn(E, D)
+    with torch.no_grad():
+        chunks, _ = par.proposals(z, a, torch.Generator().manual_seed(2), torch.arange(E))
+        plan = par.tokens(z, a, goal, torch.Generator().manual_seed(2))
+    torch.testing.assert_close(plan, chunks.mean(1))
+    torch.testing.assert_close(plan[:, 0], chunks[:, :, 0].mean(1))  # the first action
+    # the proposals are BC's own samples: their first token is BC's on the same window
+    from qantara.infer.rollout import Context, bc_actions
+
+    noise = torch.randn(E, 5, 3, A, generator=torch.Generator().manual_seed(2))
+    first = bc_actions(model.predictor, Context(z, a), cfg.plan.action_steps, noise[:, 0, 0])
+    torch.testing.assert_close(chunks[:, 0, 0], first, atol=1e-5, rtol=1e-4)
+
+
+def test_goal_aware_bc_is_served_by_qantara_checkpoints_only():
+    from qantara.infer.policy import paradigm_class
+
+    assert paradigm_class("qantara", "bc_rank").name == "bc_rank"
+    with pytest.raises(ConfigError, match="serves"):
+        paradigm_class("lewm", "bc_cem")

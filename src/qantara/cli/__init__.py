@@ -224,4 +224,3 @@ def main(argv: list[str] | None = None) -> int:
     except QantaraError as e:  # bad input: one line; anything else is a bug, with traceback
         print(f"qantara {args.cmd}: error: {e}", file=sys.stderr)
         return 2
-

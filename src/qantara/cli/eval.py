@@ -81,9 +81,13 @@ def add_commands(sub) -> None:
     e.add_argument("--data", required=True, help="dataset whose episodes give starts and goals")
     e.add_argument(
         "--paradigm",
-        choices=["cem", "bc", "video_inverse", "gcbc", "all"],
+        choices=["cem", "bc", "video_inverse", "gcbc", "bc_rank", "bc_cem", "all"],
         default="all",
-        help="all: every paradigm the checkpoint's model serves",
+        help="all: the paper's paradigms the checkpoint's model serves (Qantara: cem, bc, "
+        "video_inverse; LeWM: cem; GCBC: gcbc). Goal-aware BC from a Qantara checkpoint, by "
+        "name: bc_rank (plan.proposals BC chunks rolled out by the forward edge, the one "
+        "ending nearest the goal executed) and bc_cem (CEM from those chunks' mean and std, "
+        "plan.refine_iterations iterations)",
     )
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--seed", type=int, default=0)

@@ -92,6 +92,10 @@ class PlanConfig:
     state_steps: int = 4  # K of the forward rollout
     action_steps: int = 2  # K Euler steps of BC / video-inverse
     history: int = 3  # clean latents kept in the rollout window
+    # goal-aware BC (bc_rank, bc_cem): policy-edge action chunks sampled per plan, and the
+    # CEM iterations bc_cem runs from their mean and std (0: the BC samples' mean itself)
+    proposals: int = 64
+    refine_iterations: int = 3
     max_rows: int = 32768  # cap on predictor rows per call (memory)
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # predictor at inference (auto: bf16
     # on CUDA and on CPUs with bf16 matrix units, else fp32)
@@ -109,12 +113,16 @@ class PlanConfig:
     def validate(self, num_frames: int) -> None:
         """Every value in range, by name; `history` must fit the training window."""
         counts = ("horizon", "candidates", "elites", "iterations", "state_steps", "action_steps")
+        counts += ("proposals",)
         for name in (*counts, "history", "max_rows"):
             v = getattr(self, name)
             if v is None and name == "iterations":  # the env's default, resolved at load
                 continue
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ConfigError(f"plan.{name} must be an integer >= 1, got {v!r}")
+        r = self.refine_iterations
+        if not isinstance(r, int) or isinstance(r, bool) or r < 0:
+            raise ConfigError(f"plan.refine_iterations must be an integer >= 0, got {r!r}")
         if not isinstance(self.init_std, int | float) or not self.init_std > 0:
             raise ConfigError(f"plan.init_std must be a number > 0, got {self.init_std!r}")
         if self.elites > self.candidates:

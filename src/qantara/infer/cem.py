@@ -15,7 +15,7 @@ def cem(
     candidates: int,
     elites: int,
     iterations: int,
-    init_std: float,
+    init_std: float | torch.Tensor,
     generator: torch.Generator,
     device=None,
     init_mean: torch.Tensor | None = None,
@@ -23,8 +23,9 @@ def cem(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Minimise cost over (horizon, dim) sequences; returns (mean (E, H, A), best cost (E,)).
 
-    cost: (E, N, H, A) -> (E, N). Candidate 0 of every iteration is the current
-    mean; mean and std (unbiased, n - 1) are refit on the
+    cost: (E, N, H, A) -> (E, N). With iterations = 0 the initial mean is returned (best
+    None). init_std: a float, or a fitted spread (E, H, A). Candidate 0 of every iteration
+    is the current mean; mean and std (unbiased, n - 1) are refit on the
     elites; the plan is the final mean.
     sample(shape, generator), optional: draws the standard-normal candidate noise.
     """
@@ -33,7 +34,10 @@ def cem(
         if init_mean is None
         else init_mean.clone()
     )
-    std = torch.full_like(mean, init_std)
+    # a float spreads every dimension alike; a tensor (E, H, A) is a fitted initial spread
+    std = (
+        init_std.clone().to(mean) if torch.is_tensor(init_std) else torch.full_like(mean, init_std)
+    )
     best = None
     for _ in range(iterations):
         shape = (episodes, candidates, horizon, dim)

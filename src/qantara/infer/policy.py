@@ -21,11 +21,11 @@ from ..config import Config, PlanConfig
 from ..errors import ConfigError
 from ..model.baselines import lewm_rollout
 from ..model.predictor import index_cache
-from ..model.world_model import MODEL_PARADIGMS, WorldModel
+from ..model.world_model import EXTENSIONS, MODEL_PARADIGMS, WorldModel
 from ..normaliser import Normaliser
 from .cem import cem
 from .compiled import compiled
-from .rollout import Context, bc_actions, build_cache, rollout, video_inverse_actions
+from .rollout import Context, bc_actions, build_cache, roll, rollout, video_inverse_actions
 
 CPU_ROWS_PER_CALL = 3000
 
@@ -103,6 +103,11 @@ class CEMPlanning(Paradigm):
         return self.plan.horizon
 
     def _tokens(self, z, a, z_goal, g, rows):
+        return self.plan_cem(z, a, z_goal, g, rows)
+
+    def plan_cem(self, z, a, z_goal, g, rows, init=None, iterations=None):
+        """CEM's plan (E, H, A) for the episodes `rows`; `init` (mean, std), each (E, H, A),
+        replaces the zero-mean Gaussian it starts from; `iterations` the plan's count."""
         p, pred = self.plan, self.predictor
         E_all, N, H, A, D = z.shape[0], p.candidates, p.horizon, pred.cfg.action_dim, z.shape[-1]
         K = p.state_steps
@@ -142,8 +147,10 @@ class CEMPlanning(Paradigm):
                 out.append((z_h - z_goal[idx]).pow(2).sum(-1).view(e1 - e0, N))
             return torch.cat(out)
 
+        mean, std = (None, p.init_std) if init is None else init
+        iterations = p.iterations if iterations is None else iterations
         mean, _ = cem(
-            cost, E, H, A, N, p.elites, p.iterations, p.init_std, g, device=z.device, sample=sample
+            cost, E, H, A, N, p.elites, iterations, std, g, z.device, init_mean=mean, sample=sample
         )
         return mean
 
@@ -233,6 +240,82 @@ class GoalConditionedBC(GoalBlind):
         return act.float()[:, None]
 
 
+class GoalAwareBC(CEMPlanning):
+    """BC's proposals judged by the world model (bc_rank, bc_cem): `plan.proposals` action
+    chunks per episode, each token sampled from the policy edge (K Euler steps, batched)
+    on the window the chunk's own forward rollout has reached, so that every chunk ends in
+    a terminal latent CEM's cost compares with the goal's. The rollout, its noise and its
+    caches are CEM's (`infer/rollout.py`)."""
+
+    @property
+    def context_frames(self) -> int:
+        return self.plan.history  # the policy edge reads BC's window
+
+    def proposals(self, z, a, g, rows) -> tuple[torch.Tensor, torch.Tensor]:
+        """Chunks (E, N, H, A) for the episodes `rows` and their terminal latents (E, N, D)."""
+        p, pred = self.plan, self.predictor
+        E_all, N, H = z.shape[0], p.proposals, p.horizon
+        A, D, K = pred.cfg.action_dim, z.shape[-1], p.state_steps
+        z, a = z[rows], a[rows]
+        E = len(rows)
+        noise = self.noise(g, E_all, rows, N, H, A).to(z)  # each token's Euler start
+        xi = self.noise(g, E_all, rows, N, H, max(K - 1, 0), D).to(z)
+        source = self.state_source_noise(g, E_all, rows, N, H, D, like=z)
+        on_cpu = z.device.type == "cpu"
+        per_call = max(1, (min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows) // N)
+        chunks, ends = [], []
+        for e0 in range(0, E, per_call):
+            e1 = min(E, e0 + per_call)
+            R = (e1 - e0) * N
+            idx = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
+            eps = noise[e0:e1].reshape(R, H, A)
+            xi_r = xi[e0:e1].reshape(R, H, max(K - 1, 0), D).permute(1, 2, 0, 3)
+            src = None if source is None else source[e0:e1].reshape(R, H, D).transpose(0, 1)
+
+            def act(i, ctx, eps=eps, src=src):
+                s_i = None if src is None else src[i]
+                return bc_actions(pred, ctx, p.action_steps, eps[:, i], self.bridge, s_i)
+
+            z_H, taken = roll(
+                pred, z[idx], a[idx], act, H, K, self.gamma, p.history, xi=xi_r,
+                cached=self.cached, bridge=self.bridge, source=src,
+            )  # fmt: skip
+            chunks.append(taken.reshape(e1 - e0, N, H, A))
+            ends.append(z_H.reshape(e1 - e0, N, D))
+        return torch.cat(chunks), torch.cat(ends)
+
+
+class BCRank(GoalAwareBC):
+    """The proposal whose terminal latent lies nearest the goal's, executed as CEM's plan
+    is (receding horizon): goal-aware control at the cost of one batched BC rollout."""
+
+    name = "bc_rank"
+
+    def _tokens(self, z, a, z_goal, g, rows):
+        chunks, ends = self.proposals(z, a, g, rows)
+        cost = (ends - z_goal[rows][:, None]).pow(2).sum(-1)  # CEM's cost, (E, N)
+        return chunks[torch.arange(len(rows), device=chunks.device), cost.argmin(1)]
+
+
+class BCCEM(GoalAwareBC):
+    """CEM started from the proposals' mean and std instead of N(0, init_std), then
+    `plan.refine_iterations` iterations (0: the proposals' mean), from the current latent
+    alone as CEM plans."""
+
+    name = "bc_cem"
+
+    def _tokens(self, z, a, z_goal, g, rows):
+        chunks, _ = self.proposals(z, a, g, rows)
+        mean = chunks.mean(1)
+        if self.plan.refine_iterations == 0:
+            return mean
+        # one proposal has no spread: CEM's own then
+        one = chunks.shape[1] == 1
+        std = torch.full_like(mean, self.plan.init_std) if one else chunks.std(1)
+        init, its = (mean, std), self.plan.refine_iterations
+        return self.plan_cem(z[:, -1:], a[:, :0], z_goal, g, rows, init=init, iterations=its)
+
+
 def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> torch.dtype:
     """The predictor's inference precision. 'auto' = bf16 where matmuls run natively
     in bf16: CUDA, and CPUs with AMX tiles for paradigms with `large_calls` (one-row
@@ -257,7 +340,8 @@ def predictor_in(model: WorldModel, dtype: torch.dtype):
 
 
 PARADIGMS: dict[str, type[Paradigm]] = {
-    p.name: p for p in (CEMPlanning, BehaviourCloning, VideoInverse, GoalConditionedBC)
+    p.name: p
+    for p in (CEMPlanning, BehaviourCloning, VideoInverse, GoalConditionedBC, BCRank, BCCEM)
 }
 # a baseline's own implementation of a paradigm
 MODEL_OVERRIDES: dict[tuple[str, str], type[Paradigm]] = {("lewm", "cem"): LeWMPlanning}
@@ -266,7 +350,7 @@ MODEL_OVERRIDES: dict[tuple[str, str], type[Paradigm]] = {("lewm", "cem"): LeWMP
 def paradigm_class(model: str, paradigm: str) -> type[Paradigm]:
     """The paradigm `paradigm` for a checkpoint of `model`, or a ConfigError saying which
     paradigms that checkpoint serves (e.g. `bc` on a LeWM checkpoint)."""
-    served = MODEL_PARADIGMS.get(model, ())
+    served = (*MODEL_PARADIGMS.get(model, ()), *EXTENSIONS.get(model, ()))
     if paradigm not in served:
         known = "" if paradigm in PARADIGMS else f"unknown paradigm {paradigm!r}; "
         raise ConfigError(

@@ -12,6 +12,7 @@ equivalents because attention is block-causal.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -206,31 +207,70 @@ def rollout(
     xi (H, K-1, R, D): bridge noise; source (H, R, D): the Gaussian state sources when
     the bridge is off. Either is drawn here when not given.
     """
-    R, H, _ = actions.shape
-    D, dev, dt = z_hist.shape[-1], actions.device, actions.dtype
+    z_H, _ = roll(
+        predictor,
+        z_hist,
+        a_hist,
+        lambda i, ctx: actions[:, i],
+        actions.shape[1],
+        steps,
+        gamma,
+        history,
+        xi,
+        cached,
+        cache,
+        bridge,
+        source,
+    )
+    return z_H
+
+
+def roll(
+    predictor: Predictor,
+    z_hist: torch.Tensor,
+    a_hist: torch.Tensor,
+    act: Callable[[int, Context], torch.Tensor],
+    horizon: int,
+    steps: int,
+    gamma: float,
+    history: int,
+    xi: torch.Tensor | None = None,
+    cached: bool = True,
+    cache: KVCache | None = None,
+    bridge: bool = True,
+    source: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The forward rollout of `rollout`, its action at step i given by `act(i, context)`
+    (the candidates' own tokens, or a policy's sample from the window reached so far);
+    returns z_H (R, D) and the H actions taken (R, H, A)."""
+    R, D, dev = z_hist.shape[0], z_hist.shape[-1], z_hist.device
+    dt = z_hist.dtype
     if xi is None and steps > 1 and bridge:
-        xi = torch.randn(H, steps - 1, R, D, device=dev, dtype=dt)
+        xi = torch.randn(horizon, steps - 1, R, D, device=dev, dtype=dt)
     if source is None and not bridge:
-        source = torch.randn(H, R, D, device=dev, dtype=dt)
+        source = torch.randn(horizon, R, D, device=dev, dtype=dt)
     z, a = z_hist, a_hist
     if cached and cache is None:
         cache = build_cache(predictor, z, a)
-    for i in range(H):
+    taken = []
+    for i in range(horizon):
         ctx = Context(z, a, cache if cached else None)
+        action = act(i, ctx)
+        taken.append(action)
         z_next = forward_step(
             predictor,
             ctx,
-            actions[:, i],
+            action,
             steps,
             gamma,
             xi[i] if xi is not None else None,
             bridge,
             source[i] if source is not None else None,
         )
-        if i == H - 1:
-            return z_next
+        if i == horizon - 1:
+            return z_next, torch.stack(taken, 1)
         z = torch.cat([z, z_next[:, None]], 1)
-        a = torch.cat([a, actions[:, i : i + 1]], 1)
+        a = torch.cat([a, action[:, None]], 1)
         z, a, slid = slide(z, a, history)
         if cached:
             if slid:
@@ -238,7 +278,7 @@ def rollout(
             else:
                 ones = torch.ones(1, 1, device=z.device, dtype=z.dtype)
                 _, _, cache = predictor.extend(
-                    actions[:, i : i + 1],
+                    action[:, None],
                     z_next[:, None],
                     ones,
                     ones,
@@ -247,4 +287,4 @@ def rollout(
                     return_cache=True,
                     heads=False,
                 )
-    return z
+    raise ValueError("horizon must be >= 1")

@@ -27,6 +27,9 @@ MODEL_PARADIGMS = {
     "lewm": ("cem",),
     "gcbc": ("gcbc",),
 }
+# what a model also serves by name (never in `--paradigm all`): goal-aware control from
+# BC's proposals, ranked or refined by the forward edge
+EXTENSIONS = {"qantara": ("bc_rank", "bc_cem")}
 
 
 class WorldModel(nn.Module):
