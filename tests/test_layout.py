@@ -14,7 +14,7 @@ LAYERS = [
     ("model",),
     ("config",),
     ("data",),
-    ("checkpoint",),
+    ("checkpoint", "hub"),
     ("train", "infer"),
     ("eval", "report"),
     ("demo", "cli", ""),  # "": the package's own __init__ (its public API)

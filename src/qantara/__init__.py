@@ -10,7 +10,7 @@ Submodules import torch; `import qantara` alone does not.
 import os
 
 __version__ = "0.1.0"
-__all__ = ["Policy", "load_checkpoint"]
+__all__ = ["Policy", "from_pretrained", "load_checkpoint"]
 
 
 def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple:
@@ -18,6 +18,13 @@ def load_checkpoint(path: str | os.PathLike, device: str = "cpu") -> tuple:
     from .checkpoint import load
 
     return load(path, map_location=device)
+
+
+def from_pretrained(path_or_repo_id: str | os.PathLike, device: str = "cpu") -> tuple:
+    """`load_checkpoint` from a local folder or a Hub repo id (the `hub` extra)."""
+    from .hub import from_pretrained
+
+    return from_pretrained(path_or_repo_id, device=device)
 
 
 def __getattr__(name: str):

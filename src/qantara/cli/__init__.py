@@ -68,12 +68,19 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .. import checkpoint
+    from ..hub import save_pretrained
 
-    out = checkpoint.export(args.checkpoint, args.out, tuple(args.float16))
+    out = save_pretrained(args.checkpoint, args.out, tuple(args.float16), args.metrics)
     size = (out / "model.safetensors").stat().st_size
     half = f", {' '.join(args.float16)} in float16" if args.float16 else ""
-    print(f"{out}: weights {size / 1e6:.1f} MB{half} + config.json")
+    print(f"{out}: weights {size / 1e6:.1f} MB{half} + config.json + README.md (model card)")
+    return 0
+
+
+def cmd_card(args) -> int:
+    from ..hub import write_card
+
+    print(f"wrote {write_card(args.checkpoint, args.metrics, args.note)}")
     return 0
 
 
@@ -205,7 +212,13 @@ def main(argv: list[str] | None = None) -> int:
         help="store these modules' weights as float16 (half the bytes; loaded back as fp32), "
         "e.g. predictor decoder (benchmarks/experiments/export_precision.py: what it changes)",
     )
+    x.add_argument("--metrics", help="an eval JSON whose success rates the model card lists")
     x.set_defaults(fn=cmd_export)
+    c = sub.add_parser("card", help="(re)write an exported checkpoint's model card (README.md)")
+    c.add_argument("checkpoint", help="an exported checkpoint folder")
+    c.add_argument("--metrics", help="an eval JSON whose success rates the card lists")
+    c.add_argument("--note", default="", help="a sentence for the card's metrics section")
+    c.set_defaults(fn=cmd_card)
 
     from .eval import add_commands as add_eval_commands
     from .report import add_commands as add_report_commands

@@ -413,6 +413,22 @@ class Policy:
         cfg = apply_plan(cfg, plan)
         return cls(model, cfg, norm, paradigm, action_low, action_high, device, cached)
 
+    @classmethod
+    def from_pretrained(
+        cls,
+        path_or_repo_id: str | os.PathLike,
+        paradigm: str = "cem",
+        revision: str | None = None,
+        **kwargs,
+    ) -> Policy:
+        """`from_checkpoint` from a local folder or a Hub repo id (`qantara[hub]`):
+
+        policy = Policy.from_pretrained("checkpoints/tworoom-cpu-s11", paradigm="bc")
+        """
+        from ..hub import resolve
+
+        return cls.from_checkpoint(resolve(path_or_repo_id, revision), paradigm, **kwargs)
+
     @property
     def needs_goal(self) -> bool:
         return self.paradigm.needs_goal
