@@ -90,6 +90,9 @@ rm -rf "$RUNS/train-wall"
 $P benchmarks/speed/train_wall.py --baseline 86e8a84 --after c893cb6 --data "$D/tworoom-cpu.h5" \
   --steps "$STEPS" --chunk $((STEPS / 10)) --seed 11 --runs "$RUNS/train-wall" \
   --out "$R/speed/tworoom-train-wall.json"
+# makes: results/speed/step-parts.json
+$P benchmarks/speed/step_parts.py --data "$D/pusht-cpu.h5" --repeats "$REPEATS" \
+  --out "$R/speed/step-parts.json"
 # makes: results/speed/matmul-ceiling.json
 $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling.json"
 if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (bf16 units)
