@@ -19,7 +19,8 @@ def tworoom_file(tmp_path_factory):
 
 def load_benchmark(name: str):
     """A script under benchmarks/ imported as a module, so a test can call its functions."""
-    (path,) = (Path(__file__).parents[1] / "benchmarks").glob(f"*/{name}.py")  # its group
+    root = Path(__file__).parents[1] / "benchmarks"
+    (path,) = [*root.glob(f"{name}.py"), *root.glob(f"*/{name}.py")]  # shared, or its group
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -160,7 +160,8 @@ def test_train_help_lists_every_key_with_its_doc():
         [sys.executable, "-m", "qantara.cli", "train", "--help"],
         capture_output=True,
         text=True,
-        env={**__import__("os").environ, "COLUMNS": "200"},
+        # one column of keys (at 200 tyro lays out three and wraps the choices across them)
+        env={**__import__("os").environ, "COLUMNS": "100"},
     ).stdout
     assert "--objective.gamma FLOAT" in out and "Brownian-bridge noise scale" in out
     for key in ("train.lr", "plan.candidates", "encoder.cnn_channels", "predictor.depth"):

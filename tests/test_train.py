@@ -339,7 +339,12 @@ def test_export_stores_named_modules_in_float16_and_loads_them_back(tmp_path, ca
         == 0
     )
     assert "predictor decoder in float16" in capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "model.safetensors"]
+    # the Hub's layout: weights, config and the model card (tests/test_hub.py)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "README.md",
+        "config.json",
+        "model.safetensors",
+    ]
     with safe_open(out / "model.safetensors", "pt") as f:
         dtypes = {k: f.get_slice(k).get_dtype() for k in f.keys()}
     ref = model.state_dict()

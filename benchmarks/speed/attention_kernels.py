@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its group's scripts
 from _timing import interleaved, write_result  # noqa: E402
 from train_throughput import _cpu_preset_step, _paper_predictor_step  # noqa: E402
 

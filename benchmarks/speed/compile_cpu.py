@@ -26,6 +26,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its group's scripts
 from _timing import interleaved, write_result  # noqa: E402
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its group's scripts
 from _timing import cpu_flags, median_seconds, precisions, write_result  # noqa: E402
 
 # (name, m, k, n): a large square product, then the paper predictor's forward matmuls

@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its group's scripts
 from _timing import median_seconds, write_result  # noqa: E402
 from planning import cem_iteration  # noqa: E402
 

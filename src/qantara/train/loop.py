@@ -234,7 +234,8 @@ def train(
         if goal_after:  # hindsight goal distances of the global batch, fixed by (seed, step)
             rng = np.random.default_rng([tc.seed, step, 1])
             offsets = ds.goal_offsets(tc.batch_size, rng)[mine]
-        return ds.batch(plan.indices(step)[mine], offsets)
+        index = plan.indices(step)[mine]
+        return ds.batch(index) if offsets is None else ds.batch(index, offsets)
 
     # the next batches are read in a background thread while this step computes
     loader = Prefetcher(read, start, end, pin=str(device).startswith("cuda"))
