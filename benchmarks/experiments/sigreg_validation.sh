@@ -35,6 +35,8 @@ for ENV in "${@:-pusht}"; do
   for W in 0.09 0.18; do
     NAME=$ENV-sigreg$W-cpu-s$SEED
     RUN=$X/$NAME
+    OUT=$R/experiments/validation/sigreg-$NAME-val778.json
+    [ ! -f "$OUT" ] || continue  # scored already (its run need not be here any more)
     $Q train --data "$D/$ENV-cpu.h5" --preset cpu --steps "$STEPS" --seed "$SEED" --out "$RUN" \
       --objective.w_state 3 --objective.w_sigreg "$W" --train.keep_every 1000 --resume \
       > "$RUN.summary.json"
@@ -43,8 +45,7 @@ for ENV in "${@:-pusht}"; do
     CKPT=$X/checkpoints/$NAME
     [ -d "$CKPT" ] || $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" \
       --float16 predictor decoder   # as the suite ships
-    OUT=$R/experiments/validation/sigreg-$NAME-val778.json
-    [ -f "$OUT" ] || $Q eval --checkpoint "$CKPT" --data "$VAL" --paradigm all \
+    $Q eval --checkpoint "$CKPT" --data "$VAL" --paradigm all \
       --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$OUT"
   done
 done
