@@ -17,6 +17,18 @@ def tworoom_file(tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="session")
+def tiny_run(tworoom_file, tmp_path_factory):
+    """A 6-step run of the tiny config on the Two-Room file: a real checkpoint to read."""
+    from qantara.train.loop import train
+
+    cfg = tiny_config()
+    cfg.train.steps = 6
+    run = tmp_path_factory.mktemp("tiny") / "run"
+    train(tworoom_file, cfg, run, progress=False)
+    return run
+
+
 def load_benchmark(name: str):
     """A script under benchmarks/ imported as a module, so a test can call its functions."""
     root = Path(__file__).parents[1] / "benchmarks"

@@ -10,20 +10,8 @@ import pytest
 from qantara import hub
 from qantara.errors import CheckpointError
 from qantara.infer.policy import Policy
-from qantara.train.loop import train
-
-from .conftest import tiny_config
 
 SHIPPED = sorted((Path(__file__).parents[1] / "checkpoints").iterdir())
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tworoom_file, tmp_path_factory):
-    cfg = tiny_config()
-    cfg.train.steps = 3
-    run = tmp_path_factory.mktemp("hub") / "run"
-    train(tworoom_file, cfg, run, progress=False)
-    return run
 
 
 def test_save_pretrained_writes_the_hub_layout_and_loads_back(tiny_run, tmp_path):

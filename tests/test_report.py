@@ -20,7 +20,7 @@ from qantara.report.browser import find_chromium, missing_images, screenshot
 from qantara.report.noise_square import mode_samples, plot_noise_square
 from qantara.report.page import build_report
 from qantara.report.rollouts import decoded_rollouts, imagine
-from qantara.train.loop import step_generator, train
+from qantara.train.loop import step_generator
 from qantara.train.objective import compute_losses
 
 from .conftest import randomise_zero_init, tiny_config
@@ -97,15 +97,6 @@ def test_gif_frames_are_marked_once_solved(tmp_path):
     assert np.abs(colour(1, left) - green).sum() < 40  # solved at step 1
     assert np.abs(colour(2, right) - red).sum() < 40  # never solved: red at the end
     assert np.abs(colour(1, right) - red).sum() > 100
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tworoom_file, tmp_path_factory):
-    cfg = tiny_config()
-    cfg.train.steps = 6
-    run = tmp_path_factory.mktemp("report") / "run"
-    train(tworoom_file, cfg, run, progress=False)
-    return run
 
 
 def test_rollout_rows_and_the_dataset_action_row_is_the_forward_rollout(tiny_run, tworoom_file):

@@ -105,6 +105,7 @@ def main() -> None:
     doc = {
         "command": "python benchmarks/speed/step_parts.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
+        "precision": "fp32",  # the cpu preset's training precision on a CPU
         "eager": rows,
         "eager_total_ms": sum(r["ms"] for r in rows.values()),
     }

@@ -126,7 +126,11 @@ def model_card(doc: dict, result: dict | None = None, name: str | None = None, n
     model = cfg.get("model", "qantara")
     name = name or f"{env}-{model}"
     t, o, p = cfg["train"], cfg["objective"], cfg["predictor"]
-    served = {"qantara": "cem, bc, video_inverse (and bc_rank, bc_cem)", "lewm": "cem"}
+    from .model.world_model import EXTENSIONS, MODEL_PARADIGMS
+
+    served = ", ".join(MODEL_PARADIGMS.get(model, ()))
+    if EXTENSIONS.get(model):
+        served += f" (and {', '.join(EXTENSIONS[model])})"
     lines = [
         "---",
         "library_name: qantara",
@@ -141,7 +145,7 @@ def model_card(doc: dict, result: dict | None = None, name: str | None = None, n
         f"# {name}",
         "",
         f"A {KINDS.get(model, model)} of the Qantara library, trained end to end from pixels on "
-        f"`{env}`. One checkpoint serves the paradigms {served.get(model, 'gcbc')}, chosen at "
+        f"`{env}`. One checkpoint serves the paradigms {served}, chosen at "
         "run time.",
         "",
         "## Data",

@@ -117,9 +117,7 @@ class CEMPlanning(Paradigm):
         # on a CPU, calls of ~3000 rows keep the working set in cache: one CEM iteration
         # over 50 episodes x 300 candidates measured 1.28x faster than in one 15,000-row
         # call (results/archive/former-envs/rows-per-call.json)
-        on_cpu = z.device.type == "cpu"
-        rows_per_call = min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows
-        per_call = max(1, rows_per_call // N)  # episodes per predictor call
+        per_call = self.episodes_per_call(z.device, N)
         xi_all = None  # this iteration's rollout noise, drawn with its candidates
         # bridge off: one Gaussian state-source draw per episode, shared by its candidates
         # and iterations (common random numbers, as the release): a draw per candidate
@@ -153,6 +151,12 @@ class CEMPlanning(Paradigm):
             cost, E, H, A, N, p.elites, iterations, std, g, z.device, init_mean=mean, sample=sample
         )
         return mean
+
+    def episodes_per_call(self, device, rows_per_episode: int) -> int:
+        """Episodes a predictor call carries: plan.max_rows, capped on a CPU."""
+        cap = self.plan.max_rows
+        rows = min(cap, CPU_ROWS_PER_CALL) if torch.device(device).type == "cpu" else cap
+        return max(1, rows // rows_per_episode)
 
     def terminal(self, z, a, actions, cache, xi, source) -> torch.Tensor:
         """z_H (R, D) of candidate action tokens (R, H, A) from the windows (z, a)."""
@@ -261,8 +265,7 @@ class GoalAwareBC(CEMPlanning):
         noise = self.noise(g, E_all, rows, N, H, A).to(z)  # each token's Euler start
         xi = self.noise(g, E_all, rows, N, H, max(K - 1, 0), D).to(z)
         source = self.state_source_noise(g, E_all, rows, N, H, D, like=z)
-        on_cpu = z.device.type == "cpu"
-        per_call = max(1, (min(p.max_rows, CPU_ROWS_PER_CALL) if on_cpu else p.max_rows) // N)
+        per_call = self.episodes_per_call(z.device, N)
         chunks, ends = [], []
         for e0 in range(0, E, per_call):
             e1 = min(E, e0 + per_call)

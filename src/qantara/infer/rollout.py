@@ -243,6 +243,8 @@ def roll(
     """The forward rollout of `rollout`, its action at step i given by `act(i, context)`
     (the candidates' own tokens, or a policy's sample from the window reached so far);
     returns z_H (R, D) and the H actions taken (R, H, A)."""
+    if horizon < 1:
+        raise ValueError(f"horizon must be >= 1, got {horizon}")
     R, D, dev = z_hist.shape[0], z_hist.shape[-1], z_hist.device
     dt = z_hist.dtype
     if xi is None and steps > 1 and bridge:
@@ -268,7 +270,7 @@ def roll(
             source[i] if source is not None else None,
         )
         if i == horizon - 1:
-            return z_next, torch.stack(taken, 1)
+            break
         z = torch.cat([z, z_next[:, None]], 1)
         a = torch.cat([a, action[:, None]], 1)
         z, a, slid = slide(z, a, history)
@@ -287,4 +289,4 @@ def roll(
                     return_cache=True,
                     heads=False,
                 )
-    raise ValueError("horizon must be >= 1")
+    return z_next, torch.stack(taken, 1)
