@@ -1,53 +1,18 @@
-"""Shared benchmark helpers: timing (warm-up, then the median of repeats: machines are
-noisy), which precisions this CPU is worth timing in, and writing a result file."""
+"""What the benchmarks share beyond the package's timing helpers (`qantara.timing`, re-
+exported here): their config flags, writing a result file with its provenance, and an
+earlier commit checked out to time against."""
 
 from __future__ import annotations
 
 import contextlib
 import json
-import statistics
 import subprocess
 import tempfile
-import time
 from pathlib import Path
 
 from qantara import atomic
 from qantara.provenance import CPU_FLAGS, cpu_flags, provenance  # noqa: F401 (the benchmarks')
-
-
-def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
-    """fp32 always; bf16 only on a CPU with bf16 units, where it is a real option: without
-    them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
-    (`bf16_probe_512` in results/speed/matmul-ceiling.json), so timing it at the paper's sizes
-    takes many minutes and says only that."""
-    has_units = force_bf16 or any(f in flags for f in ("avx512_bf16", "amx_bf16"))
-    return ["fp32", "bf16"] if has_units else ["fp32"]
-
-
-def median_seconds(fn, repeats: int = 5, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
-def interleaved(steps: dict, repeats: int) -> dict:
-    """Seconds per call of each callable, median over repeats, alternating."""
-    times = {k: [] for k in steps}
-    for fn in steps.values():  # warm-up
-        fn()
-    for r in range(repeats):
-        order = list(steps) if r % 2 == 0 else list(steps)[::-1]
-        for k in order:
-            t0 = time.perf_counter()
-            steps[k]()
-            times[k].append(time.perf_counter() - t0)
-    return {k: {"median_s": statistics.median(v), "runs_s": v} for k, v in times.items()}
-
+from qantara.timing import bf16_refusal, interleaved, median_seconds, precisions  # noqa: F401
 
 CONFIG_FLAGS: list[str] = []  # --section.key VALUE flags given to the benchmark
 

@@ -1,6 +1,4 @@
-import importlib.util
 import os
-from pathlib import Path
 
 import pytest
 
@@ -27,16 +25,6 @@ def tiny_run(tworoom_file, tmp_path_factory):
     run = tmp_path_factory.mktemp("tiny") / "run"
     train(tworoom_file, cfg, run, progress=False)
     return run
-
-
-def load_benchmark(name: str):
-    """A script under benchmarks/ imported as a module, so a test can call its functions."""
-    root = Path(__file__).parents[1] / "benchmarks"
-    (path,) = [*root.glob(f"{name}.py"), *root.glob(f"*/{name}.py")]  # shared, or its group
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def tiny_config(model: str = "qantara"):

@@ -9,7 +9,7 @@ PACKAGE = Path(__file__).parents[1] / "src" / "qantara"
 
 # a module's layer is that of its longest listed prefix
 LAYERS = [
-    ("errors", "atomic", "provenance", "distributed", "normaliser"),
+    ("errors", "atomic", "provenance", "distributed", "normaliser", "timing"),
     ("envs",),
     ("model",),
     ("config",),

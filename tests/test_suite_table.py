@@ -1,4 +1,5 @@
-"""benchmarks/suite/suite_table.py: cells over training seeds, baselines beside, wall times."""
+"""The suite table (qantara.report.tables, which benchmarks/suite/suite_table.py writes): cells
+over training seeds, baselines beside, wall times; and the suite scripts that make its cells."""
 
 import json
 import os
@@ -7,14 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import load_benchmark
+from qantara.report import tables
 
 ROOT = Path(__file__).parents[1]
 SUITE = ROOT / "benchmarks" / "suite"
-
-
-def _table():
-    return load_benchmark("suite_table")
 
 
 def _cell(rate, wall):
@@ -34,7 +31,7 @@ def _cell(rate, wall):
 
 
 def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_path):
-    t = _table()
+    t = tables
     suite = tmp_path / "suite"
     suite.mkdir()
     for seed, rate, wall in ((11, 40.0, 600.0), (22, 60.0, 660.0)):
@@ -63,7 +60,7 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
 
 
 def test_readme_copy_is_replaced_between_its_markers_only():
-    t = _table()
+    t = tables
     text = f"intro\n{t.README_BEGIN}\nold table\n{t.README_END}\nafter\n"
     out = t.splice(text, "| new |\n")
     assert out == f"intro\n{t.README_BEGIN}\n| new |\n{t.README_END}\nafter\n"
@@ -225,11 +222,10 @@ def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
 
 
 def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):
-    lw = load_benchmark("loss_windows")
     csv = tmp_path / "m.csv"
     csv.write_text("step,loss_z,loss_a\n10,1.0,\n20,3.0,\n30,5.0,\n")
-    assert lw.window_means(csv, "loss_z", [(10, 30), (0, 10)]) == {"10:30": 4.0, "0:10": 1.0}
-    assert lw.window_means(csv, "loss_a", [(0, 30)]) == {"0:30": None}
+    assert tables.window_means(csv, "loss_z", [(10, 30), (0, 10)]) == {"10:30": 4.0, "0:10": 1.0}
+    assert tables.window_means(csv, "loss_a", [(0, 30)]) == {"0:30": None}
 
 
 def test_a_suite_cell_with_a_changed_recipe_is_named_by_its_variant(tmp_path):
@@ -253,19 +249,22 @@ def test_a_suite_cell_with_a_changed_recipe_is_named_by_its_variant(tmp_path):
     assert bad.returncode == 2 and b"VARIANT" in bad.stderr
 
 
-def test_a_curve_refuses_an_existing_run_of_another_recipe(monkeypatch):
+def test_a_comparison_refuses_a_run_of_another_recipe(monkeypatch):
     from qantara import checkpoint
     from qantara.config import preset
+    from qantara.errors import CheckpointError
 
-    from .conftest import load_benchmark
-
-    curve = load_benchmark("learning_curve")
     reacher = preset("cpu", env="reacher").to_json()["objective"]
     shared = preset("cpu").to_json()["objective"]
     doc = {"step": 5000, "config": {"train": {"steps": 5000}, "objective": shared}}
     monkeypatch.setattr(checkpoint, "read_doc", lambda run: doc)
-    assert curve._existing("1000=runs/x", 5000, shared) == (1000, Path("runs/x"))
-    with pytest.raises(SystemExit, match="objective.w_state 3.0, the curve uses 1.0"):
-        curve._existing("1000=runs/x", 5000, reacher)
-    with pytest.raises(SystemExit, match="trained 5000 of 5000 steps, the curve uses 10000"):
-        curve._existing("1000=runs/x", 10000, shared)
+    checkpoint.require_trained("runs/x", 5000, shared)  # trained as the others: accepted
+    with pytest.raises(CheckpointError, match="objective.w_state 3.0, the comparison uses 1.0"):
+        checkpoint.require_trained("runs/x", 5000, reacher)
+    with pytest.raises(
+        CheckpointError, match="trained 5000 of 5000 steps, the comparison uses 10000"
+    ):
+        checkpoint.require_trained("runs/x", 10000, shared)
+    doc["step"] = 4000  # stopped early
+    with pytest.raises(CheckpointError, match="trained 4000 of 5000 steps"):
+        checkpoint.require_trained("runs/x", 5000, shared)

@@ -6,6 +6,8 @@ import sys
 
 import yaml
 
+from qantara.report import ablations
+
 from .test_suite_table import ROOT, _fake_qantara
 
 SWEEP = ROOT / "benchmarks" / "experiments" / "sweep.py"
@@ -66,19 +68,13 @@ def test_an_unknown_recipe_in_a_cell_is_refused_by_name(tmp_path):
 
 
 def test_the_shipped_sweep_file_names_the_issues_cells():
-    sys.path.insert(0, str(ROOT / "benchmarks" / "experiments"))
-    import sweep
-
-    doc = sweep.load(ROOT / "benchmarks" / "experiments" / "ablations.yaml")
-    todo = sweep.cells(doc)
+    doc = ablations.load(ROOT / "benchmarks" / "experiments" / "ablations.yaml")
+    todo = ablations.cells(doc)
     assert len(todo) == 8 * 3 + 2 * 2 * 3  # Push-T: 8 recipes; Cube and Reacher: 2
     assert all("--objective.replicas" in doc["recipes"][r] for r, _, _ in todo)
 
 
 def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks" / "experiments"))
-    import ablation_table
-
     results = tmp_path / "abl"
     (results / "suite").mkdir(parents=True)
     suite = tmp_path / "suite"
@@ -90,9 +86,9 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
         (suite / f"pusht-cpu-s{seed}.json").write_text(json.dumps(ref))
     (suite / "pusht-lewm-cpu-s11.json").write_text(json.dumps({"paradigms": {"cem": {}}}))
     doc = {"results": str(results), "recipes": {"drop-policy": []}}
-    rows = ablation_table.table(doc, suite)
+    rows = ablations.table(doc, suite)
     assert rows["reference"][0] == {"mean": 80.0, "std": 0.0, "seeds": 2}  # LeWM's cell left out
     assert rows["drop-policy"][0] == {"mean": 30.0, "std": 20.0, "seeds": 2}
     assert rows["drop-policy"][1] is None  # Cube not run
-    md = ablation_table.markdown(rows)
+    md = ablations.markdown(rows)
     assert "30.0 +- 20.0+ (2) / paper 27.2 +- 32.5" in md  # a collapse mark, as the paper's

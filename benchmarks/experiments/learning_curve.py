@@ -46,19 +46,15 @@ def _existing(spec: str, steps: int, objective: dict) -> tuple[int, Path]:
     """`N=RUN` -> (N, RUN), refusing a run trained for another number of steps or with other
     loss weights than the curve's own runs."""
     from qantara import checkpoint
-    from qantara.config import WEIGHTS
+    from qantara.errors import CheckpointError
 
     n, _, run = spec.partition("=")
     if not n.isdigit() or not run:
         raise SystemExit(f"--existing takes N=RUN, got {spec!r}")
-    doc = checkpoint.read_doc(Path(run))
-    trained = doc["config"]["train"]["steps"]
-    if trained != steps or doc["step"] != steps:
-        raise SystemExit(f"{run}: trained {doc['step']} of {trained} steps, the curve uses {steps}")
-    for w in WEIGHTS:
-        got, want = doc["config"]["objective"][w], objective[w]
-        if got != want:
-            raise SystemExit(f"{run}: trained with objective.{w} {got}, the curve uses {want}")
+    try:
+        checkpoint.require_trained(run, steps, objective)
+    except CheckpointError as e:
+        raise SystemExit(str(e)) from None
     return int(n), Path(run)
 
 

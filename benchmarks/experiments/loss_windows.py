@@ -8,7 +8,6 @@ where two runs' losses part (README, Reacher seeds).
 from __future__ import annotations
 
 import argparse
-import csv
 import shlex
 import sys
 from pathlib import Path
@@ -16,18 +15,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
 from _timing import write_result  # noqa: E402
 
-
-def window_means(path: Path, column: str, windows: list[tuple[int, int]]) -> dict:
-    """{"LO:HI": mean of `column` over logged rows with LO < step <= HI}.
-
-    A run without that term (a baseline's `loss_a`) leaves its cells empty: None."""
-    with open(path, newline="") as f:
-        rows = [(int(float(r["step"])), float(r[column])) for r in csv.DictReader(f) if r[column]]
-    out = {}
-    for lo, hi in windows:
-        vals = [v for s, v in rows if lo < s <= hi]
-        out[f"{lo}:{hi}"] = round(sum(vals) / len(vals), 4) if vals else None
-    return out
+from qantara.report.tables import window_means  # noqa: E402
 
 
 def main() -> None:

@@ -20,45 +20,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import yaml
+from qantara.errors import ConfigError
+from qantara.report.ablations import cells, load, result_path
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def load(path: Path) -> dict:
-    """The sweep file, checked: every cell names known recipes; flags are strings."""
-    doc = yaml.safe_load(Path(path).read_text())
-    recipes = doc.get("recipes") or {}
-    for name, flags in recipes.items():
-        if not isinstance(flags, list) or not all(isinstance(f, str) for f in flags):
-            raise SystemExit(f"{path}: recipe {name!r} must be a list of strings (flags)")
-    for cell in doc.get("cells") or []:
-        unknown = [r for r in cell["recipes"] if r not in recipes]
-        if unknown:
-            raise SystemExit(f"{path}: unknown recipe(s) {unknown}; known: {sorted(recipes)}")
-    return doc
-
-
-def cells(doc: dict, only: list[str] | None = None) -> list[tuple[str, str, int]]:
-    """(recipe, env, seed) in the file's order, each once."""
-    out: list[tuple[str, str, int]] = []
-    for cell in doc.get("cells") or []:
-        for recipe in cell["recipes"]:
-            if only and recipe not in only:
-                continue
-            for env in cell["envs"]:
-                for seed in cell["seeds"]:
-                    if (recipe, env, int(seed)) not in out:
-                        out.append((recipe, env, int(seed)))
-    return out
-
-
-def result_path(doc: dict, recipe: str, env: str, seed: int) -> Path:
-    return (
-        Path(doc.get("results", "results/experiments/ablations"))
-        / "suite"
-        / f"{env}-{recipe}-cpu-s{seed}.json"
-    )
 
 
 def run_cell(doc: dict, recipe: str, env: str, seed: int) -> int:
@@ -85,7 +50,10 @@ def main() -> None:
     ap.add_argument("--dry-run", action="store_true", help="list the cells and which are done")
     ap.add_argument("--only", nargs="+", help="these recipes only")
     args = ap.parse_args()
-    doc = load(args.sweep)
+    try:
+        doc = load(args.sweep)
+    except ConfigError as e:
+        sys.exit(str(e))
     todo = cells(doc, args.only)
     done = [c for c in todo if result_path(doc, *c).exists()]
     print(f"{len(todo)} cells, {len(done)} done", flush=True)

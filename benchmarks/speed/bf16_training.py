@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
-from _timing import configured, cpu_flags, parse_args, precisions, write_result  # noqa: E402
+from _timing import bf16_refusal, configured, cpu_flags, parse_args, write_result  # noqa: E402
 
 from qantara.train.loop import train  # noqa: E402
 
@@ -59,12 +59,9 @@ def main() -> None:
     ap.add_argument("--plot", default="results/speed/bf16-training.png")
     ap.add_argument("--bf16", action="store_true", help="run even without bf16 units")
     args = parse_args(ap)
-    flags = cpu_flags()
-    if "bf16" not in precisions(flags, args.bf16):
-        ap.error(
-            f"this CPU has no bf16 matrix units (flags: {' '.join(flags) or 'none found'}), "
-            "so bf16 would run emulated, ~100x slower than fp32; --bf16 runs it anyway"
-        )
+    refusal = bf16_refusal(cpu_flags(), args.bf16)
+    if refusal:
+        ap.error(refusal)
     with tempfile.TemporaryDirectory() as tmp:
         runs = {
             name: run(args.data, args.steps, seed, prec, Path(tmp) / name)

@@ -38,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
 from _timing import cpu_flags, median_seconds, precisions, worktree  # noqa: E402
 
+from qantara.timing import median_rows  # noqa: E402
+
 
 def _optimizer(model, cfg):
     """The optimiser of the version under test (the fused AdamW since it was added)."""
@@ -216,22 +218,12 @@ def baseline_worker(rev: str, repeats: int, labels: list[str]):
         yield run
 
 
-def median_round(docs: list[dict]) -> dict:
-    """One doc from several rounds of `measure`: each timed row is the round's median one."""
-    keys = {"cpu_preset_step": "seconds_per_step", "paper_predictor": "fwd_bwd_ms"}
-    keys["cpu_preset_step_without_decoder"] = "seconds_per_step"
-    out = dict(docs[0])
-    for name, t in keys.items():
-        if name not in out:
-            continue
-        if isinstance(out[name], dict):
-            out[name] = sorted((d[name] for d in docs), key=lambda r: r[t])[len(docs) // 2]
-        else:
-            out[name] = [
-                sorted(rows, key=lambda r: r[t])[len(docs) // 2]
-                for rows in zip(*(d[name] for d in docs))
-            ]
-    return out
+# the timed rows of `measure`'s document, each with the key it is ranked by across rounds
+TIMED_ROWS = {
+    "cpu_preset_step": "seconds_per_step",
+    "paper_predictor": "fwd_bwd_ms",
+    "cpu_preset_step_without_decoder": "seconds_per_step",
+}
 
 
 def encoder_candidates(repeats: int) -> list[dict]:
@@ -336,9 +328,9 @@ def main() -> None:
                 before.append(worker())
             after.append(later() if later else measure(args.repeats, labels))
     if before:
-        doc["before"] = median_round(before)
+        doc["before"] = median_rows(before, TIMED_ROWS)
         doc["before_rounds"] = before
-    doc["after"] = median_round(after)
+    doc["after"] = median_rows(after, TIMED_ROWS)
     doc["after_rounds"] = after
     # the attention kernels side by side, and the same work's matrix products alone
     doc["kernels"] = [paper_predictor("fp32", args.repeats, k) for k in ("explicit", "fused")]

@@ -18,7 +18,6 @@ import contextlib
 import json
 import os
 import shlex
-import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -26,26 +25,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # benchmarks/: _timing
 
-
-def timing_leaves(doc, prefix: str = "") -> dict[str, float]:
-    """{path: value} of every number under a key ending in _ms or _s; list items are
-    named by their `preset` (or their index)."""
-    out = {}
-    items = doc.items() if isinstance(doc, dict) else enumerate(doc)
-    for key, value in items:
-        if isinstance(value, dict) and "preset" in value:
-            key = value["preset"]
-        path = f"{prefix}{key}"
-        if isinstance(value, dict | list):
-            out.update(timing_leaves(value, path + "."))
-        elif isinstance(value, int | float) and str(key).endswith(("_ms", "_s")):
-            out[path] = float(value)
-    return out
-
-
-def median_leaves(runs: list[dict]) -> dict[str, float]:
-    leaves = [timing_leaves(r) for r in runs]
-    return {k: statistics.median(d[k] for d in leaves) for k in leaves[0]}
+from qantara.timing import median_leaves  # noqa: E402
 
 
 def main() -> None:

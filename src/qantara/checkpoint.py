@@ -138,6 +138,26 @@ def read_doc(path: str | os.PathLike) -> dict:
     return doc
 
 
+def require_trained(path: str | os.PathLike, steps: int, objective: dict) -> None:
+    """Refuse a run (a CheckpointError naming the difference) unless it finished `steps`
+    steps with the loss weights of `objective`: a comparison of runs (a learning curve, a
+    sweep) may reuse one only if it is trained as the others are."""
+    from .config import WEIGHTS
+
+    doc = read_doc(path)
+    trained = doc["config"]["train"]["steps"]
+    if trained != steps or doc["step"] != steps:
+        raise CheckpointError(
+            f"{path}: trained {doc['step']} of {trained} steps, the comparison uses {steps}"
+        )
+    for w in WEIGHTS:
+        got, want = doc["config"]["objective"][w], objective[w]
+        if got != want:
+            raise CheckpointError(
+                f"{path}: trained with objective.{w} {got}, the comparison uses {want}"
+            )
+
+
 def _safetensors(file: Path, what: str) -> dict[str, torch.Tensor]:
     """Every tensor of a safetensors file; a file it cannot parse is a CheckpointError."""
     try:
