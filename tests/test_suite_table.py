@@ -177,48 +177,45 @@ def test_provenance_names_uncommitted_source_files(monkeypatch):
     assert provenance.require_clean_source() == 0
 
 
-def test_reacher_variant_trains_with_its_change_and_scores_on_validation_starts(tmp_path):
+def test_a_validation_run_trains_its_recipe_and_scores_on_validation_starts(tmp_path):
     log, env = _fake_qantara(tmp_path)
-    env = {
-        **env,
-        "VARIANT": "ep2000",
-        "TRAIN_EPISODES": "2000",
-        "STEPS": "10000",
-        "TRAIN_ARGS": "--objective.w_state 1",
-    }
-    script = ROOT / "benchmarks" / "experiments" / "reacher_variant.sh"
-    subprocess.run(["bash", str(script), "22", "33"], env=env, check=True)
+    env |= {"MODEL": "lewm", "PREFIX": "lr-", "TRAIN_ARGS": "--train.lr 1e-4", "SEED": "22"}
+    script = ROOT / "benchmarks" / "experiments" / "validation_run.sh"
+    subprocess.run(["bash", str(script), "reacher", "lewm-lr1e-4"], env=env, check=True)
     calls = log.read_text().splitlines()
     collects = [c for c in calls if c.startswith("collect")]
-    assert len(collects) == 2  # its own 2000-episode training set, and the validation starts
-    assert "--episodes 2000" in collects[0] and "reacher-cpu-ep2000.h5" in collects[0]
+    assert len(collects) == 2  # the suite's training set, then the validation starts
+    assert "--seed 1 " in collects[0] + " " and "reacher-cpu.h5" in collects[0]
+    assert "--policy" not in collects[0]  # Reacher trains on its default collector, the expert
     assert "--seed 778" in collects[1] and "--policy random" in collects[1]
-    trains = [c for c in calls if c.startswith("train")]
-    assert len(trains) == 2 and all("--objective.w_state 1" in c for c in trains)
-    assert all("--steps 10000" in c and "reacher-cpu-ep2000.h5" in c for c in trains)
-    scores = [c for c in calls if c.startswith("eval")]
-    # each seed: the shipped checkpoint, then the variant's export, on the 778 starts only
-    assert len(scores) == 4 and all("reacher-val778.h5" in c for c in scores)
-    assert "reacher-ep2000-cpu-s33" in scores[3]
-    assert any("step_0010000" in c for c in calls if c.startswith("export"))
-    # run again: nothing is collected or scored twice
-    log.write_text("")
-    subprocess.run(["bash", str(script), "22", "33"], env=env, check=True)
-    again = log.read_text().splitlines()
-    assert not [c for c in again if c.startswith(("collect", "eval"))]
-
-
-def test_reacher_lr_is_the_variant_at_another_learning_rate(tmp_path):
-    log, env = _fake_qantara(tmp_path)
-    env["LR"] = "3e-4"
-    script = ROOT / "benchmarks" / "experiments" / "reacher_lr.sh"
-    subprocess.run(["bash", str(script)], env=env, check=True)
-    calls = log.read_text().splitlines()
     (train,) = [c for c in calls if c.startswith("train")]
-    assert "--train.lr 3e-4" in train and "--seed 22" in train and "reacher-cpu.h5" in train
-    assert (
-        tmp_path / "results" / "experiments" / "validation" / "reacher-lr3e-4-cpu-s22-train.json"
-    ).exists()
+    assert "--model lewm" in train and "--train.lr 1e-4" in train and "--seed 22" in train
+    (score,) = [c for c in calls if c.startswith("eval")]
+    assert "reacher-val778.h5" in score and "--paradigm all" in score
+    validation = tmp_path / "results" / "experiments" / "validation"
+    assert (validation / "lr-reacher-lewm-lr1e-4-cpu-s22-train.json").exists()
+    # the score exists (the fake touched it): run again, nothing is trained or scored
+    log.write_text("")
+    subprocess.run(["bash", str(script), "reacher", "lewm-lr1e-4"], env=env, check=True)
+    assert log.read_text() == ""
+
+
+def test_sigreg_and_lr_sweeps_name_their_arms(tmp_path):
+    log, env = _fake_qantara(tmp_path)
+    exp = ROOT / "benchmarks" / "experiments"
+    subprocess.run(["bash", str(exp / "sigreg_validation.sh"), "pusht"], env=env, check=True)
+    subprocess.run(
+        ["bash", str(exp / "lr_sweep.sh"), "gcbc", "pusht", "3e-4", "1e-3"], env=env, check=True
+    )
+    trains = [c for c in log.read_text().splitlines() if c.startswith("train")]
+    assert len(trains) == 4
+    assert all("--objective.w_state 3" in c for c in trains[:2])
+    assert "--objective.w_sigreg 0.09" in trains[0] and "--objective.w_sigreg 0.18" in trains[1]
+    assert "runs/experiments/pusht-sigreg0.18-cpu-s11 " in trains[1]
+    assert all("--model gcbc" in c for c in trains[2:]) and "--train.lr 1e-3" in trains[3]
+    validation = tmp_path / "results" / "experiments" / "validation"
+    assert (validation / "sigreg-pusht-sigreg0.18-cpu-s11-val778.json").exists()
+    assert (validation / "lr-pusht-gcbc-lr1e-3-cpu-s11-val778.json").exists()
 
 
 def test_loss_windows_average_a_term_and_skip_runs_without_it(tmp_path):

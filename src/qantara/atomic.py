@@ -73,3 +73,29 @@ def remove_stale(folder: str | os.PathLike, name: str = "") -> list[Path]:
             p.unlink(missing_ok=True)
         removed.append(p)
     return removed
+
+
+def recover_folder(out: str | os.PathLike) -> None:
+    """Undo a folder swap a kill interrupted (see `replace_folder`): the old folder goes
+    back where `out` is missing, and is dropped where the new one made it."""
+    import shutil
+
+    out = Path(out)
+    for old in out.parent.glob(f".{out.name}.old.tmp-*"):
+        if out.exists():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(old, out)
+
+
+def replace_folder(tmp: str | os.PathLike, out: str | os.PathLike) -> None:
+    """Publish the finished folder `tmp` as `out`, replacing a folder there: moved aside
+    first, so a kill from here on leaves either folder, never a half one."""
+    import shutil
+
+    out = Path(out)
+    old = out.with_name(f".{out.name}.old.tmp-{os.getpid()}")
+    if out.exists():
+        os.replace(out, old)
+    commit(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)

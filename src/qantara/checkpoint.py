@@ -257,22 +257,14 @@ def export(path: str | os.PathLike, out: str | os.PathLike, float16: tuple[str, 
         raise CheckpointError(f"{out}: exists and is not a checkpoint folder; not replacing it")
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic.remove_stale(out.parent, out.name)
-    for old in out.parent.glob(f".{out.name}.old.tmp-*"):  # an export killed mid-swap
-        if out.exists():
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(old, out)
+    atomic.recover_folder(out)  # an export killed mid-swap
     tmp = atomic.temp_path(out)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     save_file(state, tmp / "model.safetensors")
     doc["export"] = {"from": str(folder), "float16": sorted(float16)}
     (tmp / "config.json").write_text(json.dumps(doc, indent=1))
-    old = out.with_name(f".{out.name}.old.tmp-{os.getpid()}")
-    if out.exists():
-        os.replace(out, old)  # a kill from here to the rename below leaves the old one at `old`
-    atomic.commit(tmp, out)
-    shutil.rmtree(old, ignore_errors=True)
+    atomic.replace_folder(tmp, out)
     return out
 
 

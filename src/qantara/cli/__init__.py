@@ -1,4 +1,5 @@
-"""`qantara collect | inspect | train | export | eval | demo | bench`."""
+"""`qantara collect | inspect | convert | export-dataset | train | export | card | eval | demo`
+(and the viewing commands of cli/report.py)."""
 
 from __future__ import annotations
 
@@ -64,6 +65,38 @@ def cmd_inspect(args) -> int:
         print(f"qantara inspect: not a usable dataset: {e}", file=sys.stderr)
         return 2
     print("  layout: ok (the checks `qantara train` runs)")
+    return 0
+
+
+def cmd_convert(args) -> int:
+    from ..data import lerobot
+
+    done = lerobot.convert(
+        args.path,
+        args.out,
+        image_key=args.image_key,
+        action_key=args.action_key,
+        state_key=args.state_key,
+        image_size=args.image_size,
+        max_episodes=args.episodes,
+    )
+    fps = lerobot.read_info(args.path)["fps"]
+    print(
+        f"wrote {args.out}: {done['episodes']} episodes, {done['frames']} frames from {args.path} "
+        f"({fps} fps). Train on it with `qantara train --data {args.out} --frameskip N` (N "
+        "recorded frames between the frames a clip reads; one action token holds N actions)"
+    )
+    return 0
+
+
+def cmd_export_dataset(args) -> int:
+    from ..data import lerobot
+
+    done = lerobot.export(args.data, args.out, fps=args.fps, task=args.task)
+    print(
+        f"wrote {done['out']}: LeRobot {lerobot.VERSION}, {done['episodes']} episodes, "
+        f"{done['frames']} frames"
+    )
     return 0
 
 
@@ -166,6 +199,31 @@ def main(argv: list[str] | None = None) -> int:
     i = sub.add_parser("inspect", help="print a dataset's episodes, columns, shapes, dtypes")
     i.add_argument("path")
     i.set_defaults(fn=cmd_inspect)
+
+    v = sub.add_parser(
+        "convert", help="a LeRobot v3.0 dataset folder -> a dataset file of this project's layout"
+    )
+    v.add_argument("path", help="the LeRobot dataset folder (meta/info.json, data/, videos/)")
+    v.add_argument("--out", required=True, help="the HDF5 file to write")
+    v.add_argument("--format", choices=["lerobot"], default="lerobot", help="the folder's format")
+    v.add_argument("--image-key", help="the camera feature (default: the dataset's only one)")
+    v.add_argument("--action-key", default="action", help="the action feature (default: action)")
+    v.add_argument("--state-key", help="a state feature to keep, as column proprio (optional)")
+    v.add_argument(
+        "--image-size", type=int, default=64, help="frames resized square to this (0: as stored)"
+    )
+    v.add_argument("--episodes", type=int, help="the first N episodes only")
+    v.set_defaults(fn=cmd_convert)
+
+    d = sub.add_parser(
+        "export-dataset", help="a dataset file -> a LeRobot v3.0 folder LeRobot's tools open"
+    )
+    d.add_argument("data", help="the HDF5 dataset file")
+    d.add_argument("--out", required=True, help="the folder to write (replaced if a dataset)")
+    d.add_argument("--format", choices=["lerobot"], default="lerobot")
+    d.add_argument("--fps", type=int, default=10, help="frames per second to record (default 10)")
+    d.add_argument("--task", help="the task string (default: the data's env)")
+    d.set_defaults(fn=cmd_export_dataset)
 
     t = sub.add_parser(
         "train",
