@@ -50,6 +50,10 @@ $P benchmarks/data/collect.py cube --episodes "${COLLECT[4]}" --render-every 5 \
 $P benchmarks/data/collect.py cube --episodes "${COLLECT[5]}" --render-every 5 --policy plan \
   --out "$R/data/collect-cube-plan.json"
 
+# --- data: LeRobot's own package opens our export (a side environment with its pinned torch)
+# makes: results/data/lerobot-roundtrip.json
+[ "${QUICK:-0}" = 1 ] || bash benchmarks/data/lerobot_side_env.sh
+
 # --- experiments: SIGReg's weight at the cpu batch, chosen on validation starts (seed 778)
 # makes: results/experiments/validation/*
 STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/sigreg_validation.sh pusht
