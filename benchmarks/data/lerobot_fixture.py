@@ -47,10 +47,14 @@ def main() -> None:
 
     features = {
         "observation.image": {
-            "dtype": "video", "shape": (64, 64, 3), "names": ["height", "width", "channels"],
+            "dtype": "video",
+            "shape": (64, 64, 3),
+            "names": ["height", "width", "channels"],
         },
         "observation.images.top": {
-            "dtype": "image", "shape": (64, 64, 3), "names": ["height", "width", "channels"],
+            "dtype": "image",
+            "shape": (64, 64, 3),
+            "names": ["height", "width", "channels"],
         },
         "observation.state": {"dtype": "float32", "shape": (2,), "names": ["x", "y"]},
         "action": {"dtype": "float32", "shape": (2,), "names": ["vx", "vy"]},
@@ -58,7 +62,10 @@ def main() -> None:
     if args.out.exists():
         shutil.rmtree(args.out)
     ds = LeRobotDataset.create(
-        repo_id="qantara/lerobot-fixture", fps=10, features=features, root=args.out,
+        repo_id="qantara/lerobot-fixture",
+        fps=10,
+        features=features,
+        root=args.out,
         use_videos=True,
     )
     rng = np.random.default_rng(0)
@@ -66,13 +73,15 @@ def main() -> None:
     for e, length in enumerate((25, 12, 20, 16)):
         frames, states, actions = scene(rng, length)
         for t in range(length):
-            ds.add_frame({
-                "observation.image": frames[t],
-                "observation.images.top": frames[t],
-                "observation.state": states[t],
-                "action": actions[t],
-                "task": "push the dot",
-            })
+            ds.add_frame(
+                {
+                    "observation.image": frames[t],
+                    "observation.images.top": frames[t],
+                    "observation.state": states[t],
+                    "action": actions[t],
+                    "task": "push the dot",
+                }
+            )
         ds.save_episode()
         expected |= {f"frames_{e}": frames, f"state_{e}": states, f"action_{e}": actions}
     ds.finalize()

@@ -58,7 +58,9 @@ def main() -> None:
         index_equal += int(item["episode_index"]) == e and int(item["frame_index"]) == i - (
             int(np.cumsum(ep_len)[e] - ep_len[e])
         )
-    bounds = [(int(ep["dataset_from_index"]), int(ep["dataset_to_index"])) for ep in ds.meta.episodes]
+    bounds = [
+        (int(ep["dataset_from_index"]), int(ep["dataset_to_index"])) for ep in ds.meta.episodes
+    ]
     starts = np.cumsum(ep_len) - ep_len
     doc = {
         "command": "python benchmarks/data/lerobot_roundtrip.py " + " ".join(sys.argv[1:]),
