@@ -704,3 +704,31 @@ def test_goal_aware_bc_is_served_by_qantara_checkpoints_only():
     assert paradigm_class("qantara", "bc_rank").name == "bc_rank"
     with pytest.raises(ConfigError, match="serves"):
         paradigm_class("lewm", "bc_cem")
+
+
+def test_goal_aware_benchmark_compares_every_variant_and_resumes(tiny_run, tworoom_file, tmp_path):
+    """benchmarks/experiments/goal_aware.py at toy size: every variant evaluated and timed,
+    the summary's target verdict, the plot; run again, nothing is evaluated twice."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    out, png = tmp_path / "goal-aware.json", tmp_path / "goal-aware.png"
+    cmd = [sys.executable, str(root / "benchmarks/experiments/goal_aware.py"), "--envs", "tworoom"]
+    cmd += ["--seeds", "1", "--checkpoint", str(tiny_run), "--data", str(tworoom_file)]
+    cmd += ["--episodes", "1", "--eval-seeds", "1", "--latency-episodes", "1"]
+    cmd += ["--out", str(out), "--plot", str(png)]
+    first = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    assert "bc_rank seed 0" in first.stderr  # the evaluations' progress bars
+    doc = json.loads(out.read_text())
+    rows = doc["summary"]["tworoom"]["variants"]
+    assert {r["paradigm"] for r in rows.values()} == {"cem", "bc", "bc_rank", "bc_cem"}
+    assert len(rows) == 11 and all(r["latency_ms_per_step"] > 0 for r in rows.values())
+    assert doc["cells"]["tworoom"]["bc_rank n16"]["1"]["plan"] == {"proposals": 16}
+    target = doc["summary"]["tworoom"]["target"]
+    assert set(target["reaching_cem_within_its_std"]) <= set(target["at_a_fifth_of_cem_latency"])
+    assert png.stat().st_size > 0 and doc["provenance"]["cpu"]
+    again = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    assert "seed 0" not in again.stderr  # no evaluation's progress bar: all were skipped
