@@ -69,6 +69,12 @@ done
 # makes: results/suite-cpu.json results/suite-cpu.md
 $P benchmarks/suite/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 
+# --- experiments on the suite's checkpoints: goal-aware BC against CEM and BC
+# makes: results/experiments/goal-aware.json results/experiments/goal-aware.png
+$P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
+  --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
+  --out "$R/experiments/goal-aware.json" --plot "$R/experiments/goal-aware.png"
+
 # --- speed (needs data/tworoom-cpu.h5, which the suite's Two-Room cells collect)
 # makes: results/speed/planning.json
 $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \
