@@ -8,7 +8,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).parents[1]
 RESULTS = ROOT / "results"
-CITED = re.compile(r"results/[-\w./*{}\[\]<>|]+")
+CITED = re.compile(r"results/[-\w./*{},\[\]<>|]+")
 
 
 def makes_patterns() -> list[str]:
