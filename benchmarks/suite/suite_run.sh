@@ -1,19 +1,16 @@
 #!/usr/bin/env bash
-# One cell of the cpu-scale suite (issue 14): ENV's datasets when missing (training set:
-# collector seed 1; evaluation starts and goals: seed 777, Reacher's from the random-action
-# collector as LeWM evaluates it), one training run with SEED, the evaluation of all three
-# paradigms (50 episodes x 3 eval seeds) and the shipped weights checkpoints/ENV-cpu-sSEED.
+# One cell of the cpu-scale suite: ENV's datasets when missing (training set: collector
+# seed 1; evaluation starts and goals: seed 777, Reacher's from the random-action collector
+# as LeWM evaluates it), one training run with SEED, the evaluation of all three paradigms
+# (50 episodes x 3 eval seeds) and the shipped weights checkpoints/ENV-cpu-sSEED.
 #
 #   bash benchmarks/suite/suite_run.sh ENV SEED [STEPS] [MODEL]   # ENV: tworoom pusht cube reacher
 #                                                           # MODEL: qantara (default) lewm gcbc
-#   TRAIN_POLICY=expert bash benchmarks/suite/suite_run.sh reacher 11  # another training collector
+#   TRAIN_POLICY=mixed bash benchmarks/suite/suite_run.sh reacher 11  # another training collector
 #
-# Reacher's training collector is `mixed` (each episode expert or uniform random, half each):
-# on starts of a third collector seed (778) CEM reached 82% from it against 20% from expert
-# episodes alone (results/archive/former-envs/validation/), since the planner's cost must rank actions the expert
-# never takes. The other envs train on their scripted expert. Reacher's recipe also weighs
-# the state loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the
-# data's env): CEM 76 / 72 against 22 / 32 for seeds 22 / 33 on the same seed-778 starts.
+# Every env trains on its default collector (`qantara collect --help`); Reacher's is the
+# expert with action noise 0.2, as the benchmark's. Reacher's recipe also weighs the state
+# loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the data's env).
 #
 # Safe to run again: collection is skipped when the file exists, training resumes from the
 # run's last checkpoint, export and evaluation replace their outputs atomically.
@@ -27,10 +24,8 @@ SEED=$2
 STEPS=${3:-5000}
 MODEL=${4:-qantara}
 SUITE_POLICY=""   # the env's default collector
-# Reacher trains on the expert alone (noise 0.2) and evaluates on random-policy data, as LeWM;
-# `TRAIN_POLICY=mixed` is the former recipe, a labelled variant
-# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `expert`): its
-# data and run are named ENV-POLICY, and the suite table leaves them out
+# TRAIN_POLICY names another training collector (an experiment, e.g. reacher `mixed`, the
+# former recipe): its data and run are named ENV-POLICY, and the suite table leaves them out
 TRAIN_POLICY=${TRAIN_POLICY:-$SUITE_POLICY}
 TRAIN=$ENV-cpu    # the training file
 TAG=$ENV          # what names the run and the checkpoint
