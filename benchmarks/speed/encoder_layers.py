@@ -1,6 +1,7 @@
 """Is there room in the cpu encoder? Each conv of the cpu preset's CNN, forward + backward
-on one training batch's frames (64 clips x 4 = 256), against the host's best `torch.mm`
-(`matmul-ceiling.json`), and the whole encoder in NCHW against channels-last, alternated.
+on one training batch's frames (64 clips x 4 = 256), against the best `torch.mm` shape of
+`matmul_ceiling.py` timed in the same run, and the whole encoder in NCHW against
+channels-last, alternated.
 
     python benchmarks/speed/encoder_layers.py [--repeats 7] \
         [--out results/speed/encoder-layers.json]
@@ -30,6 +31,13 @@ def ceiling(path: Path) -> float | None:
         return None
     shapes = json.loads(path.read_text())["shapes"].values()
     return max(s["fp32"]["gflop_per_s"] for s in shapes if "fp32" in s)
+
+
+def matmul_now(repeats: int) -> float:
+    """GFLOP/s of matmul-ceiling's best shape (5120 x 2048 @ 2048 x 192) timed now: this
+    host's speed drifts by a third within minutes, so the shares use it, not the file's."""
+    a, b = torch.randn(5120, 2048), torch.randn(2048, 192)
+    return 2 * 5120 * 2048 * 192 / 1e9 / median_seconds(lambda: a @ b, repeats=repeats, warmup=2)
 
 
 def conv_rows(encoder, frames: int, repeats: int) -> dict:
@@ -85,18 +93,20 @@ def main() -> None:
 
     variants = {"nchw": whole(nchw, False), "channels_last": whole(cl, True)}
     timed = interleaved(variants, args.repeats)
+    before = matmul_now(args.repeats)
     rows = conv_rows(nchw, FRAMES, args.repeats)
-    best = ceiling(Path(args.ceiling))
+    best = (before + matmul_now(args.repeats)) / 2  # around the conv rows
     conv_ms = sum(r["ms"] for r in rows.values())
     conv_gflop = sum(r["gflop"] for r in rows.values())
     for r in rows.values():
-        r["share_of_best_matmul"] = None if best is None else r["gflop_per_s"] / best
+        r["share_of_best_matmul"] = r["gflop_per_s"] / best
     doc = {
         "command": "python benchmarks/speed/encoder_layers.py " + shlex.join(sys.argv[1:]),
         "torch_threads": torch.get_num_threads(),
         "precision": "fp32",
         "frames": FRAMES,
         "best_matmul_gflop_per_s": best,
+        "best_matmul_in_ceiling_file": ceiling(Path(args.ceiling)),
         "convs": rows,
         "convs_total_ms": conv_ms,
         "convs_gflop_per_s": conv_gflop / (conv_ms / 1e3),
