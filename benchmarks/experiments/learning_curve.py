@@ -1,4 +1,4 @@
-"""Success rate against training steps and against dataset size (issue 14).
+"""Success rate against training steps and against dataset size.
 
     # SR at the kept checkpoints of one run (train with --train.keep_every N)
     python benchmarks/experiments/learning_curve.py steps --run runs/tworoom-cpu-s11 \

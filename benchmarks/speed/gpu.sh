@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The prepared GPU check (issue 19), for a lent machine with nothing but its own PyTorch:
+# The prepared GPU check, for a lent machine with nothing but its own PyTorch:
 #   run(command="bash benchmarks/speed/gpu.sh $OUT/gpu.json", timeout_s=540)
 # then copy the returned gpu.json to results/speed/gpu.json and commit it. Under 8 minutes on
 # one H100: the paper preset trained 200 steps in bf16 and in fp32 (step time, memory),

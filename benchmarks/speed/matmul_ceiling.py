@@ -1,7 +1,7 @@
 """What this machine's matrix multiply reaches: the ceiling for any GFLOP/s target.
 
-Issue 19 asks the paper predictor's training step for >= 200 GFLOP/s in fp32. Whether
-that is possible depends on the CPU (AVX2 / AVX-512 / AMX) and on the shapes: the paper
+A GFLOP/s target for the paper predictor's training step is a share of this. Whether
+that is reachable depends on the CPU (AVX2 / AVX-512 / AMX) and on the shapes: the paper
 predictor is 192 wide, so most of its matmuls have one side of 192, which may run below
 a large square matmul. This times both in fp32 (and in bf16 where the CPU has bf16
 units) at the thread count the training uses, then the paper predictor's forward +

@@ -1,4 +1,4 @@
-"""Why a real training run steps slower than the throughput benchmark (issue 19).
+"""Why a real training run steps slower than the throughput benchmark.
 
 `train_throughput.py` times the cpu preset from random weights on random pixels (0.26 s
 a step); the suite's Qantara runs log 0.30-0.82 s a step over steps 1000-5000 on the same
