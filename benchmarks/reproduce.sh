@@ -103,6 +103,8 @@ $P benchmarks/speed/train_wall.py --baseline 86e8a84 --after c893cb6 --data "$D/
 # makes: results/speed/step-parts.json
 $P benchmarks/speed/step_parts.py --data "$D/pusht-cpu.h5" --repeats "$REPEATS" \
   --out "$R/speed/step-parts.json"
+# makes: results/speed/encoder-layers.json
+$P benchmarks/speed/encoder_layers.py --repeats 9 --out "$R/speed/encoder-layers.json"
 # makes: results/speed/matmul-ceiling.json
 $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling.json"
 if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (bf16 units)

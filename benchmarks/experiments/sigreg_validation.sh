@@ -7,9 +7,9 @@
 #
 #   bash benchmarks/experiments/sigreg_validation.sh pusht reacher
 #
-# The 0.09 arm is the suite's own Push-T recipe (w_state 3 and w_sigreg 0.09 are the preset's
-# values). Runs and exports stay under runs/experiments; the scores, summaries and metrics go
-# to results/experiments/validation/sigreg-ENV-sigregW-cpu-sSEED-*. Safe to re-run.
+# The 0.18 arm is the cpu preset's Push-T recipe (the weight this comparison chose). Runs and
+# exports stay under runs/experiments; the scores, summaries and metrics go to
+# results/experiments/validation/sigreg-ENV-sigregW-cpu-sSEED-*. Safe to re-run.
 set -euo pipefail
 HERE=$(dirname "$0")
 for ENV in "${@:-pusht}"; do

@@ -43,7 +43,8 @@ from .schema import Config, ObjectiveConfig, PlanConfig, TrainConfig
 #   is 1.65, near LeWM's 1.49-1.52 on the same data and far from 3.20-3.24 at w_state 3
 #   (results/archive/former-envs/validation/loss-windows.json and loss-windows.json beside
 #   it). The suite's three Reacher cells: CEM 64.0 +- 5.8 against 42.7 +- 21.2 at w_state 3
-#   (target 60).
+#   (target 60). Chosen at w_sigreg 0.09 on the former data; to be measured again at the
+#   preset's 0.18 on the noisy expert's data (docs/results.md, SIGReg section).
 ENV_CPU_OVERRIDES: dict[str, dict[str, dict[str, object]]] = {
     "reacher": {"objective": {"w_state": 1.0}},
 }
@@ -84,7 +85,11 @@ def preset(name: str, model: str = "qantara", env: str | None = None) -> Config:
             predictor=PredictorConfig(
                 latent_dim=D, width=128, depth=4, heads=4, head_dim=32, mlp_dim=512, head_hidden=512
             ),
-            objective=ObjectiveConfig(sigreg_projections=256, w_decoder=1.0),
+            # SIGReg's statistic is N x a weighted sum, so its pull grows with the batch:
+            # the paper's 0.09 is set at batch 128, twice the cpu batch. 0.18 restores it;
+            # on validation starts it was level with 0.09 on Push-T and took Reacher's
+            # CEM from 24 to 50 (docs/results.md; results/experiments/validation/sigreg-*)
+            objective=ObjectiveConfig(sigreg_projections=256, w_sigreg=0.18, w_decoder=1.0),
             train=TrainConfig(batch_size=64, lr=1e-3, ckpt_every=250, log_every=10),
             plan=PlanConfig(state_steps=2),
         )
