@@ -43,8 +43,10 @@ from .schema import Config, ObjectiveConfig, PlanConfig, TrainConfig
 #   is 1.65, near LeWM's 1.49-1.52 on the same data and far from 3.20-3.24 at w_state 3
 #   (results/archive/former-envs/validation/loss-windows.json and loss-windows.json beside
 #   it). The suite's three Reacher cells: CEM 64.0 +- 5.8 against 42.7 +- 21.2 at w_state 3
-#   (target 60). Chosen at w_sigreg 0.09 on the former data; to be measured again at the
-#   preset's 0.18 on the noisy expert's data (docs/results.md, SIGReg section).
+#   (target 60). Chosen at w_sigreg 0.09 on the former data and kept at the preset's 0.18
+#   on the noisy expert's data: seed 11, CEM 54 at w_state 1 against 50 at w_state 3
+#   (results/experiments/validation/sigreg-reacher-{wstate1-sigreg0.18,sigreg0.18}-cpu-s11-
+#   val778.json; docs/results.md, SIGReg section).
 ENV_CPU_OVERRIDES: dict[str, dict[str, dict[str, object]]] = {
     "reacher": {"objective": {"w_state": 1.0}},
 }
