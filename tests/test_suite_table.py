@@ -35,7 +35,8 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     suite = tmp_path / "suite"
     suite.mkdir()
     for seed, rate, wall in ((11, 40.0, 600.0), (22, 60.0, 660.0)):
-        (suite / f"pusht-cpu-s{seed}.json").write_text(json.dumps(_cell(rate, wall)))
+        cell = {**_cell(rate, wall), "provenance": {"cpu": f"CPU {seed}"}}
+        (suite / f"pusht-cpu-s{seed}.json").write_text(json.dumps(cell))
         (suite / f"pusht-cpu-s{seed}-train.json").write_text(json.dumps({"seconds": 1800.0 + seed}))
     (suite / "pusht-lewm-cpu-s11.json").write_text(json.dumps(_cell(90.0, 60.0)))
     (suite / "pusht-mixed-cpu-s11.json").write_text(json.dumps(_cell(99.0, 1.0)))  # experiment
@@ -55,7 +56,9 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     assert lewm["cem"]["success_rate"] == 90.0 and lewm["train_wall_seconds"] == [None]
     md = t.markdown(envs)
     assert "| pusht | 50.0 +- 10.0 (2 seeds) | 90.0 (1 seed) |" in md
-    assert "| pusht | qantara | 11, 22 | 30.2 / 30.4 | 10.0 / 11.0 |" in md
+    # each wall time names the host that made it (hosts differ between sessions)
+    assert "| pusht | qantara | 11, 22 | 30.2 / 30.4 | 10.0 / 11.0 | CPU 11 / CPU 22 |" in md
+    assert "| pusht | lewm | 11 | - | 1.0 | unrecorded |" in md
     assert "99.0" not in md and "| cube | not run | not run |" in md
 
 

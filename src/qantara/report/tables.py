@@ -62,12 +62,14 @@ def _cells(runs: list, paradigms) -> dict:
                 [c.get("success_rate_block_must_move") for c in cells]
             ),
             "precisions": sorted({c.get("predictor_precision", "?") for c in cells}),
-            "hosts": sorted(
-                {(d.get("provenance") or {}).get("cpu", "unrecorded") for _, _, d in runs}
-            ),
+            "hosts": sorted({_host(d) for _, _, d in runs}),
             "dirty": any(_dirty(d) for _, _, d in runs),
         }
     return out
+
+
+def _host(doc: dict) -> str:
+    return (doc.get("provenance") or {}).get("cpu", "unrecorded")
 
 
 def _dirty(doc: dict) -> bool:
@@ -100,6 +102,7 @@ def collect(suite: Path) -> dict:
             row["paradigms"] = _cells(runs, PARADIGMS)
             row["eval_wall_seconds"] = [d.get("wall_seconds_total") for _, _, d in runs]
             row["train_wall_seconds"] = [_train_seconds(f) for _, f, _ in runs]
+            row["wall_hosts"] = [_host(d) for _, _, d in runs]
         for model, paradigms in BASELINES.items():
             b = sorted(found.get((env, model), []))
             if b:
@@ -107,6 +110,7 @@ def collect(suite: Path) -> dict:
                     "train_seeds": [s for s, _, _ in b],
                     "train_wall_seconds": [_train_seconds(f) for _, f, _ in b],
                     "eval_wall_seconds": [d.get("wall_seconds_total") for _, _, d in b],
+                    "wall_hosts": [_host(d) for _, _, d in b],
                     **_cells(b, paradigms),
                 }
         if row:
@@ -191,11 +195,12 @@ def markdown(envs: dict) -> str:
             )
     lines += [
         "",
-        "**Wall time** on this 2-core machine, minutes per run (training; evaluation of every "
-        "paradigm the checkpoint serves, 50 episodes x 3 eval seeds)",
+        "**Wall time** on 2-core hosts, minutes per run, one figure per train seed (training; "
+        "evaluation of every paradigm the checkpoint serves, 50 episodes x 3 eval seeds); "
+        "compare only runs of one host",
         "",
-        "| env | model | train seeds | training | evaluation |",
-        "|---|---|---|---|---|",
+        "| env | model | train seeds | training | evaluation | hosts |",
+        "|---|---|---|---|---|---|",
     ]
     for env in ENVS:
         row = envs.get(env, {})
@@ -207,7 +212,8 @@ def markdown(envs: dict) -> str:
                 _minutes(r.get("eval_wall_seconds")),
             )
             seeds = ", ".join(map(str, r["train_seeds"]))
-            lines.append(f"| {env} | {model} | {seeds} | {train} | {run_eval} |")
+            hosts = " / ".join(r.get("wall_hosts", [])) or "-"
+            lines.append(f"| {env} | {model} | {seeds} | {train} | {run_eval} | {hosts} |")
     cells = [
         c
         for row in envs.values()
