@@ -243,6 +243,10 @@ def test_a_suite_cell_with_a_changed_recipe_is_named_by_its_variant(tmp_path):
     assert "--objective.w_state 3" in trains[0] and "runs/reacher-wstate3-cpu-s11" in trains[0]
     assert "--objective" not in trains[1] and "runs/reacher-cpu-s11 " in trains[1]
     assert all("reacher-cpu.h5" in c for c in trains)  # the same training data
+    # the shipped checkpoint's card is written after its evaluation, from the eval JSON
+    calls = [c.split()[0] for c in log.read_text().splitlines()]
+    assert calls.index("card") > calls.index("eval")
+    assert "card " + str(tmp_path / "checkpoints" / "reacher-wstate3-cpu-s11") in log.read_text()
     results = tmp_path / "results" / "suite"
     assert (results / "reacher-wstate3-cpu-s11-train.json").exists()
     bad = subprocess.run(["bash", str(script), "reacher", "22"], env=run[2], capture_output=True)

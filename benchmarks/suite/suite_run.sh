@@ -84,3 +84,5 @@ cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
 $Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \
   --seed 0 --eval-seeds "$SEEDS" --latency-episodes 5 --out "$R/suite/$NAME.json" \
   --gif "$R/suite/$NAME.gif"
+# the shipped checkpoint's model card lists what its evaluation measured
+$Q card "$CKPT" --metrics "$R/suite/$NAME.json"
