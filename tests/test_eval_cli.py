@@ -88,3 +88,44 @@ def test_demo_runs_end_to_end_at_toy_size(tmp_path, capsys):
     for name in ("losses.png", "success.png", "episodes.gif", "eval.md"):
         assert (out / name).stat().st_size > 0
     assert "| cem |" in capsys.readouterr().out
+
+
+def test_a_saved_evaluation_is_reused_only_for_what_it_measured(tiny_run, tworoom_file, tmp_path):
+    """saved_result: the entry comes back for the same weights, starts, episodes, seeds and
+    latency episodes; any difference is named. An evaluation saved before evaluations
+    recorded their weights' sha256 is matched by the weights committed with it."""
+    import shutil
+    import subprocess
+
+    from qantara import checkpoint
+    from qantara.eval.evaluate import evaluate, save_result, saved_result
+
+    res = evaluate(tiny_run, tworoom_file, ["bc"], episodes=1, progress=False, latency_episodes=1)
+    assert res["checkpoint_sha256"] == checkpoint.weights_sha256(tiny_run)
+    saved = tmp_path / "cell.json"
+    save_result(saved, res)
+    args = (tiny_run, tworoom_file, "bc")
+    entry, why = saved_result(saved, *args, 1, (0,), 1)
+    assert why == "" and entry["success_rate"] == res["paradigms"]["bc"]["success_rate"]
+    assert "episodes" in saved_result(saved, *args, 2, (0,), 1)[1]
+    assert "eval seeds" in saved_result(saved, *args, 1, (0, 1), 1)[1]
+    assert "latency episodes" in saved_result(saved, *args, 1, (0,), 5)[1]
+    assert "paradigm" in saved_result(saved, tiny_run, tworoom_file, "cem", 1, (0,), 1)[1]
+    assert "no such file" in saved_result(tmp_path / "none.json", *args, 1, (0,), 1)[1]
+    other = checkpoint.export(tiny_run, tmp_path / "half", float16=("predictor",))
+    assert "weights" in saved_result(saved, other, tworoom_file, "bc", 1, (0,), 1)[1]
+
+    # the former kind of file, without a sha256: the weights committed with it decide
+    repo = tmp_path / "repo"
+    shutil.copytree(checkpoint.resolve(tiny_run), repo / "ckpt")
+    doc = json.loads(saved.read_text())
+    del doc["checkpoint_sha256"]
+    (repo / "cell.json").write_text(json.dumps(doc))
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(git[:3] + ["init", "-q"], check=True)
+    subprocess.run(git + ["add", "."], check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "cell"], check=True)
+    cell = repo / "cell.json"
+    assert saved_result(cell, repo / "ckpt", tworoom_file, "bc", 1, (0,), 1)[1] == ""
+    shutil.copy(other / "model.safetensors", repo / "ckpt" / "model.safetensors")
+    assert "weights" in saved_result(cell, repo / "ckpt", tworoom_file, "bc", 1, (0,), 1)[1]

@@ -714,16 +714,24 @@ def test_goal_aware_benchmark_compares_every_variant_and_resumes(tiny_run, tworo
     import sys
     from pathlib import Path
 
+    from qantara.eval.evaluate import evaluate, save_result
+
     root = Path(__file__).parents[1]
     out, png = tmp_path / "goal-aware.json", tmp_path / "goal-aware.png"
+    suite = tmp_path / "tworoom-s1.json"  # the suite cell's evaluation of BC, reused
+    bc = evaluate(tiny_run, tworoom_file, ["bc"], episodes=1, progress=False, latency_episodes=1)
+    save_result(suite, bc)
     cmd = [sys.executable, str(root / "benchmarks/experiments/goal_aware.py"), "--envs", "tworoom"]
     cmd += ["--seeds", "1", "--checkpoint", str(tiny_run), "--data", str(tworoom_file)]
     cmd += ["--episodes", "1", "--eval-seeds", "1", "--latency-episodes", "1"]
-    cmd += ["--out", str(out), "--plot", str(png)]
+    cmd += ["--out", str(out), "--plot", str(png), "--reuse", str(tmp_path / "{env}-s{seed}.json")]
     first = subprocess.run(cmd, check=True, capture_output=True, text=True)
     assert "bc_rank seed 0" in first.stderr  # the evaluations' progress bars
+    assert "bc seed 0" not in first.stderr and "(default): evaluating" in first.stderr
     doc = json.loads(out.read_text())
+    assert doc["cells"]["tworoom"]["bc"]["1"]["from"] == str(suite)
     rows = doc["summary"]["tworoom"]["variants"]
+    assert rows["bc"]["success_rate"] == bc["paradigms"]["bc"]["success_rate"]
     assert {r["paradigm"] for r in rows.values()} == {"cem", "bc", "bc_rank", "bc_cem"}
     assert len(rows) == 11 and all(r["latency_ms_per_step"] > 0 for r in rows.values())
     assert doc["cells"]["tworoom"]["bc_rank n16"]["1"]["plan"] == {"proposals": 16}

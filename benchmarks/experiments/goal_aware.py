@@ -5,11 +5,16 @@ N proposals, bc_cem at I refining iterations), per environment over the suite's 
     python benchmarks/experiments/goal_aware.py [--envs tworoom pusht cube reacher] \
         [--seeds 11 22 33] [--episodes 50] [--eval-seeds 3] \
         [--out results/experiments/goal-aware.json] [--plot results/experiments/goal-aware.png]
+        [--reuse results/suite/{env}-cpu-s{seed}.json]
 
 Each variant of each checkpoint is one evaluation (the suite's starts: the checkpoint's
 ENV-eval.h5, collector seed 777) with its latency measured on 5 episodes after a warm-up.
 The JSON is rewritten after each evaluation and finished ones are skipped when run again,
-so a killed run goes on where it stopped. Per environment the summary says whether bc_rank
+so a killed run goes on where it stopped. CEM at its default iterations and BC are what the
+suite's cell of that checkpoint already measured: they are taken from its JSON (`--reuse`,
+"from" in the cell) when it measured exactly what this run would (`saved_result`: the same
+weights, starts, episodes, eval seeds, plan, latency episodes and CPU), and evaluated
+otherwise. Per environment the summary says whether bc_rank
 or bc_cem reaches CEM's success rate (within CEM's std over training seeds) at a fifth of
 its latency or less.
 """
@@ -80,6 +85,13 @@ def summarise(cells: dict) -> dict:
     return out
 
 
+def record(paradigm: str, plan: dict, ckpt: str, p: dict) -> dict:
+    """What the comparison keeps of one evaluation's paradigm entry."""
+    keep = ("success_rate", "success_rate_per_seed", "success_rate_unsolved_start")
+    keep += ("latency_ms_per_step", "predictor_precision")
+    return {"paradigm": paradigm, "plan": plan, "checkpoint": ckpt, **{k: p[k] for k in keep}}
+
+
 def plot(summary: dict, path: Path) -> None:
     import matplotlib
 
@@ -122,12 +134,17 @@ def main() -> None:
     ap.add_argument("--eval-seeds", type=int, default=3)
     ap.add_argument("--latency-episodes", type=int, default=5)
     ap.add_argument("--out", type=Path, default=Path("results/experiments/goal-aware.json"))
+    ap.add_argument(
+        "--reuse",
+        default="results/suite/{env}-cpu-s{seed}.json",
+        help="pattern of the evaluation whose default CEM and BC rates are reused ('' for none)",
+    )
     ap.add_argument("--plot", type=Path, default=Path("results/experiments/goal-aware.png"))
     args = ap.parse_args()
     import json
 
     from qantara import checkpoint
-    from qantara.eval.evaluate import evaluate
+    from qantara.eval.evaluate import evaluate, saved_result
 
     cells: dict = {}
     if args.out.exists():  # a killed run's finished evaluations
@@ -143,26 +160,26 @@ def main() -> None:
                 runs = cells.setdefault(env, {}).setdefault(label, {})
                 if str(seed) in runs:
                     continue
+                seeds = tuple(range(args.eval_seeds))
+                if args.reuse and not plan:  # the checkpoint's own plan: the suite measured it
+                    src = args.reuse.format(env=env, seed=seed)
+                    p, why = saved_result(
+                        src, ckpt, data, paradigm, args.episodes, seeds, args.latency_episodes
+                    )
+                    if p is not None:
+                        runs[str(seed)] = {**record(paradigm, plan, ckpt, p), "from": src}
+                        continue
+                    print(f"{label}: evaluating ({why})", file=sys.stderr)
                 res = evaluate(
                     ckpt,
                     data,
                     [paradigm],
                     episodes=args.episodes,
-                    seeds=tuple(range(args.eval_seeds)),
+                    seeds=seeds,
                     plan_overrides=plan,
                     latency_episodes=args.latency_episodes,
                 )
-                p = res["paradigms"][paradigm]
-                runs[str(seed)] = {
-                    "paradigm": paradigm,
-                    "plan": plan,
-                    "checkpoint": ckpt,
-                    "success_rate": p["success_rate"],
-                    "success_rate_per_seed": p["success_rate_per_seed"],
-                    "success_rate_unsolved_start": p["success_rate_unsolved_start"],
-                    "latency_ms_per_step": p["latency_ms_per_step"],
-                    "predictor_precision": p["predictor_precision"],
-                }
+                runs[str(seed)] = record(paradigm, plan, ckpt, res["paradigms"][paradigm])
                 doc = {"command": command, "cells": cells, "summary": summarise(cells)}
                 write_result(args.out, doc)
     summary = summarise(cells)

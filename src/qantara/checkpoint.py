@@ -212,6 +212,18 @@ def _check_header(
 _DTYPES = {torch.float32: "F32", torch.bfloat16: "BF16", torch.float16: "F16", torch.int64: "I64"}
 
 
+def weights_sha256(path: str | os.PathLike) -> str:
+    """The sha256 of a checkpoint's model.safetensors: it names the weights a result was
+    measured on, so a later comparison can tell whether it may reuse that result."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(resolve(path) / "model.safetensors", "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def load_weights(
     path: str | os.PathLike, model: torch.nn.Module, map_location: str = "cpu"
 ) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 from .. import atomic, checkpoint, envs
 from ..config import apply_plan
 from ..infer.policy import Policy, paradigm_class
-from ..provenance import provenance
+from ..provenance import cpu_model, provenance
 from .protocol import load_eval_data, measure_latency, run_episodes
 
 
@@ -41,6 +41,7 @@ def evaluate(
     cfg = apply_plan(cfg, plan_overrides or {})  # e.g. elites > candidates fails here, by name
     out: dict = {
         "checkpoint": doc["folder"],
+        "checkpoint_sha256": checkpoint.weights_sha256(doc["folder"]),
         "data": str(data_path),
         "episodes_per_seed": episodes,
         "eval_seeds": list(seeds),
@@ -138,6 +139,63 @@ def evaluate(
         write_gif(gif, gif_frames, gif_solved)
         out["gif"] = gif
     return out
+
+
+def saved_result(
+    path: str | os.PathLike,
+    ckpt: str | os.PathLike,
+    data_path: str | os.PathLike,
+    paradigm: str,
+    episodes: int,
+    seeds: tuple[int, ...],
+    latency_episodes: int,
+) -> tuple[dict | None, str]:
+    """A saved evaluation's entry for `paradigm` if it measured what `evaluate` would measure
+    now with the checkpoint's own plan: the same weights, evaluation set, episodes, eval seeds
+    and latency episodes, on this CPU (latency depends on it). -> (entry, "") or (None, why
+    not). A comparison reuses it instead of evaluating the same thing again."""
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        return None, f"{path}: no such file"
+    try:
+        saved = json.loads(path.read_text())
+        entry = saved["paradigms"].get(paradigm)
+        cfg = checkpoint.config_of(checkpoint.read_doc(ckpt))
+        checks = {
+            "paradigm": entry is not None,
+            "weights": _same_weights(saved, path, ckpt),
+            "evaluation set": Path(saved["data"]).resolve() == Path(data_path).resolve(),
+            "episodes": saved["episodes_per_seed"] == episodes,
+            "eval seeds": saved["eval_seeds"] == list(seeds),
+            "plan": saved["plan"] == dataclasses.asdict(cfg.plan),
+            "latency episodes": entry is not None
+            and entry.get("latency_episodes") == latency_episodes,
+            "CPU": saved["provenance"]["cpu"] == cpu_model(),
+        }
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        return None, f"{path}: unreadable as an evaluation ({e!r})"
+    differ = [k for k, ok in checks.items() if not ok]
+    return (None, f"{path}: other {', '.join(differ)}") if differ else (entry, "")
+
+
+def _same_weights(saved: dict, path: Path, ckpt: str | os.PathLike) -> bool:
+    """Whether `saved` was measured on ckpt's weights: by the sha256 it records, or, for an
+    evaluation saved before evaluations recorded one, by git: the weights now are the
+    blob committed by the last commit that touched the evaluation's file."""
+    weights = checkpoint.resolve(ckpt) / "model.safetensors"
+    if "checkpoint_sha256" in saved:
+        return saved["checkpoint_sha256"] == checkpoint.weights_sha256(ckpt)
+    import subprocess
+
+    def git(cwd: Path, *args: str) -> str | None:
+        out = subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True)
+        return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else None
+
+    commit = git(path.parent, "log", "-1", "--format=%H", "--", path.name)
+    then = commit and git(weights.parent, "rev-parse", f"{commit}:./{weights.name}")
+    return bool(then) and then == git(weights.parent, "hash-object", weights.name)
 
 
 def episode_records(seed: int, starts, r: dict) -> list[dict]:
