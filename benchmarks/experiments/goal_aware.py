@@ -33,8 +33,9 @@ from _timing import write_result  # noqa: E402
 
 
 def variants(default_iterations: int) -> list[tuple[str, str, dict]]:
-    """(label, paradigm, plan overrides) of the comparison."""
-    out = [(f"cem i{i}", "cem", {"iterations": i}) for i in (1, 3, 10)]
+    """(label, paradigm, plan overrides) of the comparison; a CEM count equal to the default
+    (10 on every env but Push-T) is the default's row, not evaluated twice."""
+    out = [(f"cem i{i}", "cem", {"iterations": i}) for i in (1, 3, 10) if i != default_iterations]
     out.append((f"cem i{default_iterations} (default)", "cem", {}))
     out.append(("bc", "bc", {}))
     out += [(f"bc_rank n{n}", "bc_rank", {"proposals": n}) for n in (16, 64, 300)]
