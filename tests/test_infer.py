@@ -740,3 +740,31 @@ def test_goal_aware_benchmark_compares_every_variant_and_resumes(tiny_run, tworo
     assert png.stat().st_size > 0 and doc["provenance"]["cpu"]
     again = subprocess.run(cmd, check=True, capture_output=True, text=True)
     assert "seed 0" not in again.stderr  # no evaluation's progress bar: all were skipped
+
+
+def test_goal_aware_cem_rows_name_each_iteration_count_once():
+    """The default's iteration count is its own row, never a second evaluation of it."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "benchmarks/experiments/goal_aware.py"
+    spec = importlib.util.spec_from_file_location("goal_aware", path)
+    goal_aware = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(goal_aware)
+
+    def cem(rows):
+        return [(label, plan) for label, paradigm, plan in rows if paradigm == "cem"]
+
+    assert cem(goal_aware.variants(10)) == [
+        ("cem i1", {"iterations": 1}),
+        ("cem i3", {"iterations": 3}),
+        ("cem i10 (default)", {}),
+    ]
+    assert [label for label, _ in cem(goal_aware.variants(30))] == [
+        "cem i1",
+        "cem i3",
+        "cem i10",
+        "cem i30 (default)",
+    ]
+    labels = [label for label, _, _ in goal_aware.variants(30)]
+    assert len(labels) == len(set(labels)) == 11
