@@ -184,10 +184,11 @@ def _same_weights(saved: dict, path: Path, ckpt: str | os.PathLike) -> bool:
     """Whether `saved` was measured on ckpt's weights: by the sha256 it records, or, for an
     evaluation saved before evaluations recorded one, by git: the weights now are the
     blob committed by the last commit that touched the evaluation's file."""
-    weights = checkpoint.resolve(ckpt) / "model.safetensors"
     if "checkpoint_sha256" in saved:
         return saved["checkpoint_sha256"] == checkpoint.weights_sha256(ckpt)
     import subprocess
+
+    weights = checkpoint.resolve(ckpt) / "model.safetensors"
 
     def git(cwd: Path, *args: str) -> str | None:
         out = subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True)
