@@ -114,6 +114,7 @@ def _fake_qantara(tmp_path):
     the environment that points a script at it and at folders under tmp_path."""
     log, fake = tmp_path / "calls.txt", tmp_path / "qantara"
     fake.write_text(
+        "#!/usr/bin/env bash\n"
         f'echo "$*" >> {log}\n'
         'cmd=$1; shift; out=""; prev=""\n'
         'for a in "$@"; do [ "$prev" = --out ] && out=$a; prev=$a; done\n'

@@ -70,8 +70,88 @@ def test_an_unknown_recipe_in_a_cell_is_refused_by_name(tmp_path):
 def test_the_shipped_sweep_file_names_the_issues_cells():
     doc = ablations.load(ROOT / "benchmarks" / "experiments" / "ablations.yaml")
     todo = ablations.cells(doc)
-    assert len(todo) == 8 * 3 + 2 * 2 * 3  # Push-T: 8 recipes; Cube and Reacher: 2
-    assert all("--objective.replicas" in doc["recipes"][r] for r, _, _ in todo)
+    # Push-T: 8 mode-set recipes and 4 appendix ones; Cube and Reacher: 2
+    assert len(todo) == 8 * 3 + 4 * 3 + 2 * 2 * 3
+    for recipe, _, _ in todo:  # compute per step at 5 replicas: set, or the five modes' own
+        flags = doc["recipes"][recipe]
+        assert ("--objective.replicas" in flags) == ("--objective.modes" in flags)
+    appendix = {r for r, _, _ in todo if r in ablations.PAPER_APPENDIX}
+    assert appendix == {"residual-off", "gamma0", "gamma2", "dropout0.1"}
+    sweeps = ablations.inference_cells(doc)
+    assert len(sweeps) == 3 * 4 * 3 * 4  # CEM, BC, video-inverse K x 4 envs x 3 seeds x 4 K
+    assert {doc["inference"][n]["flag"] for n, *_ in sweeps} == {
+        "plan.state_steps",
+        "plan.action_steps",
+    }
+
+
+def _suite_cell(suite, ckpts, env, seed, weights: bytes, rates, plan=None):
+    import hashlib
+
+    (ckpts / f"{env}-cpu-s{seed}").mkdir(parents=True)
+    (ckpts / f"{env}-cpu-s{seed}" / "model.safetensors").write_bytes(weights)
+    (ckpts / f"{env}-cpu-s{seed}" / "config.json").write_text("{}")
+    cell = {
+        "plan": plan or {"state_steps": 2, "action_steps": 2},
+        "checkpoint_sha256": hashlib.sha256(weights).hexdigest(),
+        "paradigms": {
+            "cem": {"success_rate": float(sum(rates) / 3), "success_rate_per_seed": rates}
+        },
+    }
+    (suite / f"{env}-cpu-s{seed}.json").write_text(json.dumps(cell))
+
+
+def test_inference_sweeps_evaluate_the_suite_checkpoint_at_every_other_value(tmp_path):
+    log, env = _fake_qantara(tmp_path)
+    suite, ckpts = tmp_path / "suite", tmp_path / "ckpt"
+    suite.mkdir()
+    env.update(SUITE=str(suite), SUITE_CHECKPOINTS=str(ckpts))
+    _suite_cell(suite, ckpts, "pusht", 11, b"weights", [40.0, 60.0, 80.0])
+    # seed 22's shipped checkpoint is a former cell's, not the weights its suite cell measured
+    _suite_cell(suite, ckpts, "pusht", 22, b"former", [20.0, 40.0, 0.0])
+    (ckpts / "pusht-cpu-s22" / "model.safetensors").write_bytes(b"other")
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "pusht-eval.h5").write_bytes(b"")
+    results = tmp_path / "abl"
+    doc = {
+        "episodes": 3,
+        "eval_seeds": 2,
+        "results": str(results),
+        "recipes": {},
+        "inference": {
+            "cem-K": {
+                "flag": "plan.state_steps",
+                "values": [1, 2, 4],
+                "paradigm": "cem",
+                "envs": ["pusht"],
+                "seeds": [11, 22, 33],
+            }
+        },
+    }
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(yaml.safe_dump(doc))
+    cmd = [sys.executable, str(SWEEP), str(sweep)]
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    evals = [c for c in log.read_text().splitlines() if c.startswith("eval")]
+    assert len(evals) == 2  # K 1 and 4 of seed 11; K 2 is the suite cell's own
+    assert all("pusht-cpu-s11 " in c and "--paradigm cem" in c for c in evals)
+    assert all("--eval-seeds 2" in c and "--latency-episodes 0" in c for c in evals)
+    assert {c.split("--plan.state_steps ")[1].split()[0] for c in evals} == {"1", "4"}
+    assert "suite    pusht cem-K2 s11" in out
+    assert "does not hold the weights" in out and "no suite cell" in out  # s22, s33 wait
+    again = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    assert len([c for c in log.read_text().splitlines() if c.startswith("eval")]) == 2
+    assert "done     pusht cem-K1 s11" in again
+    # the table: K 2 from the suite cells' first two eval seeds (seed 22's too: it measured
+    # its own weights), K 4 from its own file
+    path = ablations.inference_path(doc, "cem-K", "pusht", 11, "4")
+    path.write_text(json.dumps({"paradigms": {"cem": {"success_rate": 30.0}}}))
+    rows = ablations.inference_table(doc, suite)["cem-K"]
+    assert rows["2"]["pusht"] == {"mean": 40.0, "std": 10.0, "seeds": 2, "suite": True}
+    assert rows["4"]["pusht"]["mean"] == 30.0 and not rows["4"]["pusht"]["suite"]
+    assert rows["1"]["pusht"] is None  # the fake eval's empty file is not a result
+    md = ablations.appendix_markdown({}, {"cem-K": rows})
+    assert "40.0 +- 10.0 (2)* / paper 88.0 +- 0.9" in md and "| 1 | not run" in md
 
 
 def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
@@ -92,3 +172,13 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
     assert rows["drop-policy"][1] is None  # Cube not run
     md = ablations.markdown(rows)
     assert "30.0 +- 20.0+ (2) / paper 27.2 +- 32.5" in md  # a collapse mark, as the paper's
+    # the appendix recipes leave Table 3 for their own Push-T table beside the paper's
+    doc["recipes"]["gamma0"] = []
+    gamma0 = {"paradigms": {"cem": {"success_rate": 10.0}, "bc": {"success_rate": 5.0}}}
+    (results / "suite" / "pusht-gamma0-cpu-s11.json").write_text(json.dumps(gamma0))
+    assert "gamma0" not in ablations.table(doc, suite)
+    extra = ablations.appendix(doc, suite)
+    assert list(extra) == ["reference", "gamma0"] and extra["gamma0"][0]["mean"] == 10.0
+    assert "| gamma0 | 10.0 +- 0.0 (1) | 5.0 +- 0.0 (1) | not run | 31.5 +- 43.4 |" in (
+        ablations.appendix_markdown(extra, {})
+    )

@@ -1,7 +1,9 @@
 """Table 3 at cpu scale beside the paper's: results/ablations-cpu.json and .md.
 
 Reads the sweep's cells (RESULTS/suite/ENV-RECIPE-cpu-sSEED.json, benchmarks/experiments/sweep.py)
-and the reference row from the suite's own cells (results/suite/ENV-cpu-sSEED.json).
+and the reference row from the suite's own cells (results/suite/ENV-cpu-sSEED.json); then the
+appendix rows (residual, gamma, dropout: Push-T) and the inference sweeps (K of CEM's state
+axis, of BC's and video-inverse's action axis: RESULTS/inference/), each beside the paper's.
 Per recipe and column: the mean and population std over training seeds, the number of
 seeds, and a dagger where the std exceeds 15 SR (the paper's collapse mark).
 
@@ -18,7 +20,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _ti
 from _timing import write_result  # noqa: E402
 
 from qantara import atomic  # noqa: E402
-from qantara.report.ablations import COLUMNS, PAPER, load, markdown, table  # noqa: E402
+from qantara.report.ablations import (  # noqa: E402
+    COLUMNS,
+    PAPER,
+    PAPER_APPENDIX,
+    PAPER_K_CEM,
+    appendix,
+    appendix_markdown,
+    inference_table,
+    load,
+    markdown,
+    table,
+)
 
 
 def main() -> None:
@@ -29,6 +42,7 @@ def main() -> None:
     args = ap.parse_args()
     doc = load(args.sweep)
     rows = table(doc, args.suite)
+    extra, k_rows = appendix(doc, args.suite), inference_table(doc, args.suite)
     write_result(
         args.out,
         {
@@ -36,9 +50,15 @@ def main() -> None:
             "columns": [f"{e}/{p}" for e, p in COLUMNS],
             "rows": rows,
             "paper": PAPER,
+            "appendix_rows": extra,
+            "paper_appendix_pusht_cem": PAPER_APPENDIX,
+            "inference": k_rows,
+            "paper_k_cem": PAPER_K_CEM,
         },
     )
-    atomic.write_text(args.out.with_suffix(".md"), markdown(rows))
+    atomic.write_text(
+        args.out.with_suffix(".md"), markdown(rows) + "\n" + appendix_markdown(extra, k_rows)
+    )
 
 
 if __name__ == "__main__":

@@ -7,8 +7,16 @@ TRAIN_ARGS = its flags: the suite's data, training (resumed after a kill), expor
 evaluation, its result in RESULTS/suite/ENV-RECIPE-cpu-sSEED.json. A cell whose result
 exists is skipped, so running the sweep again after a kill goes on where it stopped.
 
+Then the inference sweeps: `qantara eval` of the suite's own checkpoint
+(SUITE_CHECKPOINTS/ENV-cpu-sSEED, default checkpoints/; its weights checked by sha256
+against the suite cell SUITE/ENV-cpu-sSEED.json, default results/suite/) on the suite's
+evaluation set (DATA/ENV-eval.h5) with one plan flag set, into
+RESULTS/inference/ENV-SWEEPVALUE-cpu-sSEED.json. The value the suite cell planned with is
+not run (its row is the suite cell's); a cell whose suite cell, checkpoint or data is not
+there yet waits.
+
     python benchmarks/experiments/sweep.py benchmarks/experiments/ablations.yaml \
-        [--dry-run] [--only RECIPE ...]
+        [--dry-run] [--only RECIPE_OR_SWEEP ...]
 """
 
 from __future__ import annotations
@@ -21,7 +29,15 @@ import sys
 from pathlib import Path
 
 from qantara.errors import ConfigError
-from qantara.report.ablations import cells, load, result_path
+from qantara.report.ablations import (
+    cells,
+    checkpoint_is_suite_cells,
+    inference_cells,
+    inference_path,
+    load,
+    result_path,
+    suite_value,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,11 +60,42 @@ def run_cell(doc: dict, recipe: str, env: str, seed: int) -> int:
     return subprocess.run(cmd, env=environ).returncode
 
 
+def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: bool) -> str:
+    """One inference cell: what happened to it (done, suite, waits: ..., ran, failed)."""
+    import json
+
+    out = inference_path(doc, name, env, seed, value)
+    if out.exists():
+        return "done"
+    sweep = doc["inference"][name]
+    suite = Path(os.environ.get("SUITE", "results/suite")) / f"{env}-cpu-s{seed}.json"
+    if not suite.exists():
+        return f"waits: no suite cell {suite}"
+    cell = json.loads(suite.read_text())
+    if suite_value(cell, sweep["flag"]) == value:
+        return "suite"  # the suite cell's own row
+    ckpt = Path(os.environ.get("SUITE_CHECKPOINTS", "checkpoints")) / f"{env}-cpu-s{seed}"
+    if not checkpoint_is_suite_cells(cell, ckpt):
+        return f"waits: {ckpt} does not hold the weights {suite.name} measured"
+    data = Path(os.environ.get("DATA", "data")) / f"{env}-eval.h5"
+    if not data.exists():
+        return f"waits: no evaluation set {data} (suite_run.sh collects it)"
+    if dry:
+        return "todo"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    q = shlex.split(os.environ.get("QANTARA", str(ROOT / ".venv" / "bin" / "qantara")))
+    cmd = [*q, "eval", "--checkpoint", str(ckpt), "--data", str(data)]
+    cmd += ["--paradigm", sweep["paradigm"], "--episodes", str(doc.get("episodes", 50))]
+    cmd += ["--seed", "0", "--eval-seeds", str(doc.get("eval_seeds", 2))]
+    cmd += ["--latency-episodes", "0", f"--{sweep['flag']}", value, "--out", str(out)]
+    return "ran" if subprocess.run(cmd).returncode == 0 else "failed"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sweep", type=Path)
     ap.add_argument("--dry-run", action="store_true", help="list the cells and which are done")
-    ap.add_argument("--only", nargs="+", help="these recipes only")
+    ap.add_argument("--only", nargs="+", help="these recipes or inference sweeps only")
     args = ap.parse_args()
     try:
         doc = load(args.sweep)
@@ -57,6 +104,7 @@ def main() -> None:
     todo = cells(doc, args.only)
     done = [c for c in todo if result_path(doc, *c).exists()]
     print(f"{len(todo)} cells, {len(done)} done", flush=True)
+    inference = inference_cells(doc, args.only)
     for recipe, env, seed in todo:
         if result_path(doc, recipe, env, seed).exists():
             print(f"done     {env} {recipe} s{seed}", flush=True)
@@ -66,6 +114,12 @@ def main() -> None:
             rc = run_cell(doc, recipe, env, seed)
             if rc != 0:
                 sys.exit(f"sweep: {env} {recipe} s{seed} failed (exit {rc}); run again to resume")
+    print(f"{len(inference)} inference cells", flush=True)
+    for name, env, seed, value in inference:
+        what, _, why = inference_cell(doc, name, env, seed, value, args.dry_run).partition(": ")
+        print(f"{what:8} {env} {name}{value} s{seed}" + (f" ({why})" if why else ""), flush=True)
+        if what == "failed":
+            sys.exit(f"sweep: {env} {name}{value} s{seed} failed; run again to resume")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """The paper's ablations at cpu scale: the sweep file (recipes, each a list of config flags,
-and the cells: recipes x envs x train seeds) and Table 3 from the cells it made, beside the
-paper's rows. benchmarks/experiments/sweep.py runs the cells; ablation_table.py writes the
-table."""
+and the cells: recipes x envs x train seeds; inference sweeps, a plan flag's values on the
+suite's own checkpoints) and Table 3, the appendix rows and the K sweeps from the cells it
+made, beside the paper's numbers. benchmarks/experiments/sweep.py runs the cells;
+ablation_table.py writes the tables."""
 
 from __future__ import annotations
 
@@ -26,6 +27,12 @@ def load(path: Path) -> dict:
         unknown = [r for r in cell["recipes"] if r not in recipes]
         if unknown:
             raise ConfigError(f"{path}: unknown recipe(s) {unknown}; known: {sorted(recipes)}")
+    for name, sweep in (doc.get("inference") or {}).items():
+        need = {"flag", "values", "paradigm", "envs", "seeds"}
+        if not isinstance(sweep, dict) or need - set(sweep):
+            raise ConfigError(f"{path}: inference sweep {name!r} needs {sorted(need)}")
+        if not str(sweep["flag"]).startswith("plan."):
+            raise ConfigError(f"{path}: inference sweep {name!r} sets a plan.* flag only")
     return doc
 
 
@@ -51,6 +58,38 @@ def result_path(doc: dict, recipe: str, env: str, seed: int) -> Path:
     )
 
 
+def inference_cells(doc: dict, only: list[str] | None = None) -> list[tuple[str, str, int, str]]:
+    """(sweep, env, seed, value) of every inference sweep, in the file's order."""
+    out = []
+    for name, sweep in (doc.get("inference") or {}).items():
+        if only and name not in only:
+            continue
+        for env in sweep["envs"]:
+            for seed in sweep["seeds"]:
+                out += [(name, env, int(seed), str(v)) for v in sweep["values"]]
+    return out
+
+
+def inference_path(doc: dict, name: str, env: str, seed: int, value: str) -> Path:
+    results = Path(doc.get("results", "results/experiments/ablations"))
+    return results / "inference" / f"{env}-{name}{value}-cpu-s{seed}.json"
+
+
+def suite_value(suite_cell: dict, flag: str) -> str:
+    """The value of plan.KEY the suite cell was evaluated with, as the sweep file writes it."""
+    return str(suite_cell["plan"][flag.removeprefix("plan.")])
+
+
+def checkpoint_is_suite_cells(suite_cell: dict, ckpt: Path) -> bool:
+    """Whether the shipped checkpoint holds the weights the suite cell measured (a former
+    cell's checkpoint may still sit under the same name)."""
+    from .. import checkpoint
+
+    if not (ckpt / "model.safetensors").is_file():
+        return False
+    return suite_cell.get("checkpoint_sha256") == checkpoint.weights_sha256(ckpt)
+
+
 # (env, paradigm) columns of the paper's Table 3
 COLUMNS = [("pusht", "cem"), ("cube", "cem"), ("reacher", "cem")]
 COLUMNS += [("pusht", "bc"), ("pusht", "video_inverse")]
@@ -66,6 +105,34 @@ PAPER = {  # mean, pop-std over 3 train seeds (Table 3)
     "forward-only": [(62.0, 33.9), (76.3, 7.6), (56.0, 23.4), (2.4, 0.0), (2.0, 0.0)],
 }
 COLLAPSE_STD = 15.0
+# the appendix rows, Push-T CEM (mean, pop-std over 3 train seeds; the paper's reference there
+# is 89.3 +- 1.7, its gamma table at K = 1); dropout 0.1 is reported as a suite average only
+# (84.9 against 88.3 at p = 0)
+APPENDIX_COLUMNS = [("pusht", "cem"), ("pusht", "bc"), ("pusht", "video_inverse")]
+PAPER_APPENDIX = {
+    "residual-off": (74.1, 12.3),
+    "gamma0": (31.5, 43.4),
+    "gamma2": (53.6, 44.9),
+    "dropout0.1": None,
+}
+# CEM's state-axis K on the trained checkpoints (gamma 1), per env; the paper's BC K sweep is
+# a sentence (Push-T BC within 2.9 SR over K in {1, 2, 4, 8}, best at 4)
+_K_ENVS = ("pusht", "tworoom", "cube", "reacher")
+PAPER_K_CEM = {
+    k: dict(zip(_K_ENVS, row, strict=True))
+    for k, row in {
+        "1": [(89.1, 1.3), (100.0, 0.0), (93.3, 0.7), (80.5, 3.0)],
+        "2": [(88.0, 0.9), (100.0, 0.0), (93.3, 2.1), (80.1, 1.9)],
+        "4": [(90.1, 1.1), (100.0, 0.0), (93.7, 0.7), (80.9, 1.8)],
+        "8": [(87.2, 1.4), (100.0, 0.0), (93.2, 0.6), (78.7, 1.9)],
+    }.items()
+}
+
+
+def _stats(rates: list[float]) -> dict | None:
+    if not rates:
+        return None
+    return {"mean": float(np.mean(rates)), "std": float(np.std(rates)), "seeds": len(rates)}
 
 
 def _cell(files: list[Path], paradigm: str) -> dict | None:
@@ -74,22 +141,27 @@ def _cell(files: list[Path], paradigm: str) -> dict | None:
         doc = json.loads(f.read_text())
         if paradigm in doc.get("paradigms", {}):
             rates.append(doc["paradigms"][paradigm]["success_rate"])
-    if not rates:
-        return None
-    return {"mean": float(np.mean(rates)), "std": float(np.std(rates)), "seeds": len(rates)}
+    return _stats(rates)
 
 
-def table(doc: dict, suite: Path) -> dict:
+def _suite_files(suite: Path, env: str) -> list[Path]:
+    """The suite's own Qantara cells of env (no baseline, no variant)."""
+    pattern = re.compile(rf"^{env}-cpu-s\d+\.json$")
+    return [f for f in sorted(suite.glob(f"{env}-cpu-s*.json")) if pattern.match(f.name)]
+
+
+def table(doc: dict, suite: Path, columns=None, recipes=None) -> dict:
+    """Per recipe (the reference first: the suite's cells), one cell per (env, paradigm) of
+    `columns` (Table 3's by default) over every recipe of the file not in the appendix."""
+    columns = columns or COLUMNS
+    recipes = recipes or [r for r in doc["recipes"] if r not in PAPER_APPENDIX]
     ablations = Path(doc.get("results", "results/experiments/ablations")) / "suite"
     rows = {}
-    for recipe in ["reference", *doc["recipes"]]:
+    for recipe in ["reference", *recipes]:
         row = []
-        for env, paradigm in COLUMNS:
+        for env, paradigm in columns:
             if recipe == "reference":
-                pattern = re.compile(rf"^{env}-cpu-s\d+\.json$")
-                files = [
-                    f for f in sorted(suite.glob(f"{env}-cpu-s*.json")) if pattern.match(f.name)
-                ]
+                files = _suite_files(suite, env)
             else:
                 files = sorted(ablations.glob(f"{env}-{recipe}-cpu-s*.json"))
             row.append(_cell(files, paradigm))
@@ -97,13 +169,96 @@ def table(doc: dict, suite: Path) -> dict:
     return rows
 
 
-def markdown(rows: dict) -> str:
-    def fmt(c):
-        if c is None:
-            return "not run"
-        mark = "+" if c["std"] > COLLAPSE_STD else ""
-        return f"{c['mean']:.1f} +- {c['std']:.1f}{mark} ({c['seeds']})"
+def appendix(doc: dict, suite: Path) -> dict:
+    """The appendix recipes of the file (residual, gamma, dropout) on Push-T's paradigms."""
+    recipes = [r for r in doc["recipes"] if r in PAPER_APPENDIX]
+    return table(doc, suite, APPENDIX_COLUMNS, recipes) if recipes else {}
 
+
+def inference_table(doc: dict, suite: Path) -> dict:
+    """sweep -> value -> env -> cell over training seeds. A training seed's rate is the mean
+    over the sweep's eval seeds; at the value the suite cell planned with, it is the suite
+    cell's own rate over the same first eval seeds (marked "suite": True)."""
+    n_seeds = int(doc.get("eval_seeds", 2))
+    out: dict = {}
+    for name, sweep in (doc.get("inference") or {}).items():
+        p = sweep["paradigm"]
+        out[name] = {}
+        for value in map(str, sweep["values"]):
+            row = {}
+            for env in sweep["envs"]:
+                rates, from_suite = [], False
+                for seed in sweep["seeds"]:
+                    f = suite / f"{env}-cpu-s{seed}.json"
+                    if not f.exists():
+                        continue
+                    cell = json.loads(f.read_text())
+                    if suite_value(cell, sweep["flag"]) == value:
+                        per_seed = cell["paradigms"][p]["success_rate_per_seed"][:n_seeds]
+                        rates.append(float(np.mean(per_seed)))
+                        from_suite = True
+                        continue
+                    g = inference_path(doc, name, env, int(seed), value)
+                    if g.exists() and g.stat().st_size:
+                        rates.append(json.loads(g.read_text())["paradigms"][p]["success_rate"])
+                stats = _stats(rates)
+                row[env] = stats and {**stats, "suite": from_suite}
+            out[name][value] = row
+    return out
+
+
+def _fmt(c) -> str:
+    if c is None:
+        return "not run"
+    mark = "+" if c["std"] > COLLAPSE_STD else ""
+    return f"{c['mean']:.1f} +- {c['std']:.1f}{mark} ({c['seeds']})"
+
+
+def _paper(p) -> str:
+    return "-" if p is None else f"{p[0]:.1f} +- {p[1]:.1f}"
+
+
+def appendix_markdown(rows: dict, k_rows: dict) -> str:
+    lines = []
+    if rows:
+        head = " | ".join(f"{e} {p}" for e, p in APPENDIX_COLUMNS)
+        lines += [
+            "Appendix rows at cpu scale (residual, gamma, dropout): SR %, seeds in brackets; "
+            "the paper's Push-T CEM beside (its reference there: 89.3 +- 1.7; dropout 0.1 it "
+            "gives as a suite average only, 84.9 against 88.3 at p = 0)",
+            "",
+            f"| recipe | {head} | paper pusht cem |",
+            "|---|" + "---|" * (len(APPENDIX_COLUMNS) + 1),
+        ]
+        for recipe, row in rows.items():
+            paper = (89.3, 1.7) if recipe == "reference" else PAPER_APPENDIX.get(recipe)
+            cells = " | ".join(_fmt(c) for c in row)
+            lines.append(f"| {recipe} | {cells} | {_paper(paper)} |")
+        lines.append("")
+    for name, by_value in k_rows.items():
+        envs = list(next(iter(by_value.values()), {}))
+        paper = PAPER_K_CEM if name == "cem-K" else {}
+        lines += [
+            f"{name} on the suite's checkpoints: SR %, seeds in brackets; * the suite cell's "
+            "own value (its first eval seeds)" + ("; paper beside (gamma 1)" if paper else ""),
+            "",
+            "| value | " + " | ".join(envs) + " |",
+            "|---|" + "---|" * len(envs),
+        ]
+        for value, row in by_value.items():
+            cells = []
+            for env in envs:
+                c = row.get(env)
+                text = _fmt(c) + ("*" if c and c.get("suite") else "")
+                if paper:
+                    text += f" / paper {_paper(paper.get(value, {}).get(env))}"
+                cells.append(text)
+            lines.append(f"| {value} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def markdown(rows: dict) -> str:
     head = " | ".join(f"{e} {p}" for e, p in COLUMNS)
     lines = [
         "Table 3 layout at cpu scale: SR % mean +- population std over training seeds "
@@ -114,9 +269,6 @@ def markdown(rows: dict) -> str:
     ]
     for recipe, row in rows.items():
         paper = PAPER.get(recipe)
-        cells = []
-        for i, c in enumerate(row):
-            ref = "-" if paper is None else f"{paper[i][0]:.1f} +- {paper[i][1]:.1f}"
-            cells.append(f"{fmt(c)} / paper {ref}")
+        cells = [f"{_fmt(c)} / paper {_paper(paper and paper[i])}" for i, c in enumerate(row)]
         lines.append(f"| {recipe} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
