@@ -75,6 +75,25 @@ $P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
   --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
   --out "$R/experiments/goal-aware.json" --plot "$R/experiments/goal-aware.png"
 
+# --- the learning curve of a missed target: Push-T's CEM, at a suite run's kept checkpoints
+CURVE_AT=(--at 1000 2000 3000 5000)
+[ "${QUICK:-0}" = 1 ] && CURVE_AT=()  # a toy run keeps only its last step
+# makes: results/experiments/curve-pusht-steps.json results/experiments/curve-pusht-steps.png
+$P benchmarks/experiments/learning_curve.py steps --run "$RUNS/pusht-cpu-s11" "${CURVE_AT[@]}" \
+  --data "$D/pusht-eval.h5" --episodes "$EPISODES" --out "$R/experiments/curve-pusht-steps.json"
+
+# --- the paper's ablations: the training recipes, then the K sweeps on the suite's own
+# checkpoints (benchmarks/experiments/ablations.yaml), and the tables beside the paper's
+# makes: results/experiments/ablations/*
+SWEEP_SIZE=()
+[ "${QUICK:-0}" = 1 ] && SWEEP_SIZE=(--steps "$STEPS" --episodes "$EPISODES" --eval-seeds 1)
+SUITE="$R/suite" SUITE_CHECKPOINTS="$C" CHECKPOINTS="$RUNS/ablations/checkpoints" \
+  $P benchmarks/experiments/sweep.py benchmarks/experiments/ablations.yaml \
+  --results "$R/experiments/ablations" "${SWEEP_SIZE[@]}"
+# makes: results/ablations-cpu.json results/ablations-cpu.md
+$P benchmarks/experiments/ablation_table.py --suite "$R/suite" \
+  --results "$R/experiments/ablations" --out "$R/ablations-cpu.json"
+
 # --- speed (needs data/tworoom-cpu.h5, which the suite's Two-Room cells collect)
 # makes: results/speed/planning.json
 $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \

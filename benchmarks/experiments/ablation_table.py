@@ -39,8 +39,11 @@ def main() -> None:
     ap.add_argument("--sweep", type=Path, default=Path("benchmarks/experiments/ablations.yaml"))
     ap.add_argument("--suite", type=Path, default=Path("results/suite"))
     ap.add_argument("--out", type=Path, default=Path("results/ablations-cpu.json"))
+    ap.add_argument("--results", help="the sweep's results folder (default: the file's)")
     args = ap.parse_args()
     doc = load(args.sweep)
+    if args.results:
+        doc["results"] = args.results
     rows = table(doc, args.suite)
     extra, k_rows = appendix(doc, args.suite), inference_table(doc, args.suite)
     write_result(

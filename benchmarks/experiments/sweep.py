@@ -75,7 +75,7 @@ def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: b
     if suite_value(cell, sweep["flag"]) == value:
         return "suite"  # the suite cell's own row
     ckpt = Path(os.environ.get("SUITE_CHECKPOINTS", "checkpoints")) / f"{env}-cpu-s{seed}"
-    if not checkpoint_is_suite_cells(cell, ckpt):
+    if not checkpoint_is_suite_cells(cell, suite, ckpt):
         return f"waits: {ckpt} does not hold the weights {suite.name} measured"
     data = Path(os.environ.get("DATA", "data")) / f"{env}-eval.h5"
     if not data.exists():
@@ -96,11 +96,19 @@ def main() -> None:
     ap.add_argument("sweep", type=Path)
     ap.add_argument("--dry-run", action="store_true", help="list the cells and which are done")
     ap.add_argument("--only", nargs="+", help="these recipes or inference sweeps only")
+    # the file's sizes, replaced (benchmarks/reproduce.sh's toy run)
+    ap.add_argument("--results", help="the folder of the cells' results")
+    ap.add_argument("--steps", type=int, help="training steps per cell")
+    ap.add_argument("--episodes", type=int, help="evaluation episodes per eval seed")
+    ap.add_argument("--eval-seeds", type=int, help="eval seeds per cell")
     args = ap.parse_args()
     try:
         doc = load(args.sweep)
     except ConfigError as e:
         sys.exit(str(e))
+    for key in ("results", "steps", "episodes", "eval_seeds"):
+        if getattr(args, key) is not None:
+            doc[key] = getattr(args, key)
     todo = cells(doc, args.only)
     done = [c for c in todo if result_path(doc, *c).exists()]
     print(f"{len(todo)} cells, {len(done)} done", flush=True)

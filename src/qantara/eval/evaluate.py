@@ -165,7 +165,7 @@ def saved_result(
         cfg = checkpoint.config_of(checkpoint.read_doc(ckpt))
         checks = {
             "paradigm": entry is not None,
-            "weights": _same_weights(saved, path, ckpt),
+            "weights": same_weights(saved, path, ckpt),
             "evaluation set": Path(saved["data"]).resolve() == Path(data_path).resolve(),
             "episodes": saved["episodes_per_seed"] == episodes,
             "eval seeds": saved["eval_seeds"] == list(seeds),
@@ -180,7 +180,7 @@ def saved_result(
     return (None, f"{path}: other {', '.join(differ)}") if differ else (entry, "")
 
 
-def _same_weights(saved: dict, path: Path, ckpt: str | os.PathLike) -> bool:
+def same_weights(saved: dict, path: Path, ckpt: str | os.PathLike) -> bool:
     """Whether `saved` was measured on ckpt's weights: by the sha256 it records, or, for an
     evaluation saved before evaluations recorded one, by git: the weights now are the
     blob committed by the last commit that touched the evaluation's file."""

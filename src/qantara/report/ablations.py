@@ -80,14 +80,15 @@ def suite_value(suite_cell: dict, flag: str) -> str:
     return str(suite_cell["plan"][flag.removeprefix("plan.")])
 
 
-def checkpoint_is_suite_cells(suite_cell: dict, ckpt: Path) -> bool:
+def checkpoint_is_suite_cells(suite_cell: dict, suite_path: Path, ckpt: Path) -> bool:
     """Whether the shipped checkpoint holds the weights the suite cell measured (a former
-    cell's checkpoint may still sit under the same name)."""
-    from .. import checkpoint
+    cell's checkpoint may still sit under the same name): by the sha256 the cell records,
+    or for a cell saved before cells recorded one, by the weights committed with it."""
+    from ..eval.evaluate import same_weights
 
     if not (ckpt / "model.safetensors").is_file():
         return False
-    return suite_cell.get("checkpoint_sha256") == checkpoint.weights_sha256(ckpt)
+    return same_weights(suite_cell, suite_path, ckpt)
 
 
 # (env, paradigm) columns of the paper's Table 3
