@@ -142,9 +142,11 @@ def _norm(A):
     return Normaliser({"action": np.zeros(A, np.float32)}, {"action": np.ones(A, np.float32)})
 
 
-def test_cached_and_full_cem_give_the_same_plan_and_elites():
+@pytest.mark.parametrize("state_steps", [1, 2, 4])  # K = 1: no bridge noise between steps
+def test_cached_and_full_cem_give_the_same_plan_and_elites(state_steps):
     model, cfg = _random_model(1)
     cfg.plan.candidates, cfg.plan.elites, cfg.plan.iterations = 32, 5, 3
+    cfg.plan.state_steps = state_steps
     px = torch.randint(0, 255, (3, 64, 64, 3), dtype=torch.uint8).numpy()
     goal = torch.randint(0, 255, (3, 64, 64, 3), dtype=torch.uint8).numpy()
     plans = []

@@ -135,7 +135,7 @@ class CEMPlanning(Paradigm):
             for e0 in range(0, E, per_call):
                 e1 = min(E, e0 + per_call)
                 idx = torch.arange(e0, e1, device=z.device).repeat_interleave(N)
-                xi = xi_all[e0:e1].reshape(-1, H, max(K - 1, 0), D).permute(1, 2, 0, 3)
+                xi = xi_all[e0:e1].reshape((e1 - e0) * N, H, K - 1, D).permute(1, 2, 0, 3)
                 src = None
                 if src_all is not None:
                     src = src_all[e0:e1].reshape(-1, H, D).transpose(0, 1)
