@@ -181,6 +181,13 @@ def inference_table(doc: dict, suite: Path) -> dict:
     over the sweep's eval seeds; at the value the suite cell planned with, it is the suite
     cell's own rate over the same first eval seeds (marked "suite": True)."""
     n_seeds = int(doc.get("eval_seeds", 2))
+    cells: dict[Path, dict | None] = {}  # each suite cell read once, not once per value
+
+    def suite_cell(f: Path) -> dict | None:
+        if f not in cells:
+            cells[f] = json.loads(f.read_text()) if f.exists() else None
+        return cells[f]
+
     out: dict = {}
     for name, sweep in (doc.get("inference") or {}).items():
         p = sweep["paradigm"]
@@ -190,10 +197,9 @@ def inference_table(doc: dict, suite: Path) -> dict:
             for env in sweep["envs"]:
                 rates, from_suite = [], False
                 for seed in sweep["seeds"]:
-                    f = suite / f"{env}-cpu-s{seed}.json"
-                    if not f.exists():
+                    cell = suite_cell(suite / f"{env}-cpu-s{seed}.json")
+                    if cell is None:
                         continue
-                    cell = json.loads(f.read_text())
                     if suite_value(cell, sweep["flag"]) == value:
                         per_seed = cell["paradigms"][p]["success_rate_per_seed"][:n_seeds]
                         rates.append(float(np.mean(per_seed)))
