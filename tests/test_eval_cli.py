@@ -8,7 +8,7 @@ from qantara.train.loop import train
 from .conftest import tiny_config
 
 
-def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
+def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path, capsys):
     cfg = tiny_config()
     cfg.train.steps = 4
     train(tworoom_file, cfg, tmp_path / "run", progress=False)
@@ -41,6 +41,9 @@ def test_eval_cli_writes_the_results_shape(tworoom_file, tmp_path):
     assert rc == 0
     doc = json.loads(out.read_text())
     assert doc["command"].startswith("qantara eval")
+    # the printed table names the host, as the saved one does (not "this machine")
+    host = f"Host: {doc['provenance']['cpu']};"
+    assert host in capsys.readouterr().out and host in out.with_suffix(".md").read_text()
     assert set(doc["paradigms"]) == {"cem", "bc", "video_inverse"}
     for r in doc["paradigms"].values():
         assert 0 <= r["success_rate"] <= 100 and r["episodes"] == 3

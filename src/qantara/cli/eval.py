@@ -28,7 +28,7 @@ def plan_from_flags(checkpoint_path: str, flags: list[str]) -> dict:
 def cmd_eval(args) -> int:
     import time
 
-    from ..eval.evaluate import evaluate, markdown_table, save_result
+    from ..eval.evaluate import evaluate, markdown_table, save_result, with_provenance
 
     t0 = time.perf_counter()
 
@@ -54,6 +54,7 @@ def cmd_eval(args) -> int:
     )
     res["command"] = args.command_line
     res["wall_seconds_total"] = time.perf_counter() - t0  # load, every paradigm, GIF
+    res = with_provenance(res)  # so the printed table names the host, as the saved one does
     print(markdown_table(res))
     if args.out:
         save_result(args.out, res)

@@ -302,9 +302,14 @@ def markdown_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def with_provenance(result: dict) -> dict:
+    """The result with the code, host and precision that made it, which its table names."""
+    return {**result, "provenance": provenance(result.get("command"))}
+
+
 def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    result = {**result, "provenance": provenance(result.get("command"))}
+    result = with_provenance(result)
     atomic.write_json(path, result)  # the table below names the host from this provenance
     atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")
