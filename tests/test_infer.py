@@ -740,8 +740,12 @@ def test_goal_aware_benchmark_compares_every_variant_and_resumes(tiny_run, tworo
     target = doc["summary"]["tworoom"]["target"]
     assert set(target["reaching_cem_within_its_std"]) <= set(target["at_a_fifth_of_cem_latency"])
     assert png.stat().st_size > 0 and doc["provenance"]["cpu"]
+    assert doc["cells"]["tworoom"]["bc_rank n16"]["1"]["cpu"] == doc["provenance"]["cpu"]
     again = subprocess.run(cmd, check=True, capture_output=True, text=True)
     assert "seed 0" not in again.stderr  # no evaluation's progress bar: all were skipped
+    # the first run's command and provenance stay named beside the cells it made
+    (earlier,) = json.loads(out.read_text())["earlier_runs"]
+    assert earlier == {"command": doc["command"], "provenance": doc["provenance"]}
 
 
 def test_goal_aware_cem_rows_name_each_iteration_count_once():

@@ -90,7 +90,21 @@ def record(paradigm: str, plan: dict, ckpt: str, p: dict) -> dict:
     """What the comparison keeps of one evaluation's paradigm entry."""
     keep = ("success_rate", "success_rate_per_seed", "success_rate_unsolved_start")
     keep += ("latency_ms_per_step", "predictor_precision")
-    return {"paradigm": paradigm, "plan": plan, "checkpoint": ckpt, **{k: p[k] for k in keep}}
+    from qantara.provenance import cpu_model  # a reused cell was measured on this CPU too
+
+    cell = {"paradigm": paradigm, "plan": plan, "checkpoint": ckpt, "cpu": cpu_model()}
+    return {**cell, **{k: p[k] for k in keep}}
+
+
+def earlier_runs(previous: dict) -> list[dict]:
+    """The commands (with their provenance) that made a file's cells before this run, so that
+    cells added env by env keep naming what made each of them."""
+    runs = list(previous.get("earlier_runs", []))
+    if "command" in previous:
+        last = {"command": previous["command"], "provenance": previous.get("provenance")}
+        if not runs or runs[-1] != last:
+            runs.append(last)
+    return runs
 
 
 def plot(summary: dict, path: Path) -> None:
@@ -148,8 +162,10 @@ def main() -> None:
     from qantara.eval.evaluate import evaluate, saved_result
 
     cells: dict = {}
-    if args.out.exists():  # a killed run's finished evaluations
-        cells = json.loads(args.out.read_text()).get("cells", {})
+    before: list[dict] = []
+    if args.out.exists():  # a killed run's (or another env's) finished evaluations
+        previous = json.loads(args.out.read_text())
+        cells, before = previous.get("cells", {}), earlier_runs(previous)
     command = "python benchmarks/experiments/goal_aware.py " + shlex.join(sys.argv[1:])
     for env in args.envs:
         for seed in args.seeds:
@@ -181,10 +197,11 @@ def main() -> None:
                     latency_episodes=args.latency_episodes,
                 )
                 runs[str(seed)] = record(paradigm, plan, ckpt, res["paradigms"][paradigm])
-                doc = {"command": command, "cells": cells, "summary": summarise(cells)}
-                write_result(args.out, doc)
+                doc = {"command": command, "earlier_runs": before, "cells": cells}
+                write_result(args.out, {**doc, "summary": summarise(cells)})
     summary = summarise(cells)
-    write_result(args.out, {"command": command, "cells": cells, "summary": summary})
+    doc = {"command": command, "earlier_runs": before, "cells": cells, "summary": summary}
+    write_result(args.out, doc)
     plot(summary, args.plot)
 
 
