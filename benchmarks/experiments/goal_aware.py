@@ -167,6 +167,15 @@ def main() -> None:
         previous = json.loads(args.out.read_text())
         cells, before = previous.get("cells", {}), earlier_runs(previous)
     command = "python benchmarks/experiments/goal_aware.py " + shlex.join(sys.argv[1:])
+
+    def document() -> dict:  # what the file holds after each evaluation
+        return {
+            "command": command,
+            "earlier_runs": before,
+            "cells": cells,
+            "summary": summarise(cells),
+        }
+
     for env in args.envs:
         for seed in args.seeds:
             ckpt = args.checkpoint.format(env=env, seed=seed)
@@ -197,12 +206,10 @@ def main() -> None:
                     latency_episodes=args.latency_episodes,
                 )
                 runs[str(seed)] = record(paradigm, plan, ckpt, res["paradigms"][paradigm])
-                doc = {"command": command, "earlier_runs": before, "cells": cells}
-                write_result(args.out, {**doc, "summary": summarise(cells)})
-    summary = summarise(cells)
-    doc = {"command": command, "earlier_runs": before, "cells": cells, "summary": summary}
+                write_result(args.out, document())
+    doc = document()
     write_result(args.out, doc)
-    plot(summary, args.plot)
+    plot(doc["summary"], args.plot)
 
 
 if __name__ == "__main__":

@@ -310,6 +310,7 @@ def with_provenance(result: dict) -> dict:
 def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    result = with_provenance(result)
+    if "provenance" not in result:  # `qantara eval` attaches it before printing its table
+        result = with_provenance(result)
     atomic.write_json(path, result)  # the table below names the host from this provenance
     atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")
