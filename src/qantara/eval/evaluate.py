@@ -303,14 +303,16 @@ def markdown_table(result: dict) -> str:
 
 
 def with_provenance(result: dict) -> dict:
-    """The result with the code, host and precision that made it, which its table names."""
+    """The result with the code, host and precision that made it, which its table names; one
+    that already has it (`qantara eval` attaches it before printing) is returned as it is."""
+    if "provenance" in result:
+        return result
     return {**result, "provenance": provenance(result.get("command"))}
 
 
 def save_result(path: str | os.PathLike, result: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if "provenance" not in result:  # `qantara eval` attaches it before printing its table
-        result = with_provenance(result)
+    result = with_provenance(result)
     atomic.write_json(path, result)  # the table below names the host from this provenance
     atomic.write_text(path.with_suffix(".md"), markdown_table(result) + "\n")
