@@ -9,19 +9,20 @@ N proposals, bc_cem at I refining iterations), per environment over the suite's 
 
 Each variant of each checkpoint is one evaluation (the suite's starts: the checkpoint's
 ENV-eval.h5, collector seed 777) with its latency measured on 5 episodes after a warm-up.
-The JSON is rewritten after each evaluation and finished ones are skipped when run again,
-so a killed run goes on where it stopped. CEM at its default iterations and BC are what the
-suite's cell of that checkpoint already measured: they are taken from its JSON (`--reuse`,
-"from" in the cell) when it measured exactly what this run would (`saved_result`: the same
-weights, starts, episodes, eval seeds, plan, latency episodes and CPU), and evaluated
-otherwise. Per environment the summary says whether bc_rank
-or bc_cem reaches CEM's success rate (within CEM's std over training seeds) at a fifth of
-its latency or less.
+The JSON and the plot are rewritten after each evaluation and finished ones are skipped
+when run again, so a killed run goes on where it stopped. CEM at its default iterations and
+BC are what the suite's cell of that checkpoint already measured: they are taken from its
+JSON (`--reuse`, "from" in the cell) when it measured exactly what this run would
+(`saved_result`: the same weights, starts, episodes, eval seeds, plan, latency episodes and
+CPU), and evaluated otherwise. Per environment the summary says whether bc_rank or bc_cem
+reaches CEM's success rate (within CEM's std over training seeds) at a fifth of its
+latency or less.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import shlex
 import sys
 from pathlib import Path
@@ -30,6 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: _timing
 from _timing import write_result  # noqa: E402
+
+from qantara import atomic  # noqa: E402
 
 
 def variants(default_iterations: int) -> list[tuple[str, str, dict]]:
@@ -134,9 +137,11 @@ def plot(summary: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()  # written whole, so a kill mid-run never leaves half a png
+    fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(path, buf.getvalue())
 
 
 def main() -> None:
@@ -206,7 +211,9 @@ def main() -> None:
                     latency_episodes=args.latency_episodes,
                 )
                 runs[str(seed)] = record(paradigm, plan, ckpt, res["paradigms"][paradigm])
-                write_result(args.out, document())
+                doc = document()
+                write_result(args.out, doc)
+                plot(doc["summary"], args.plot)  # a run cut off still leaves its figure
     doc = document()
     write_result(args.out, doc)
     plot(doc["summary"], args.plot)
