@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from qantara import atomic
@@ -50,15 +51,55 @@ def test_a_killed_collection_leaves_no_file_and_the_next_one_cleans_up(tmp_path)
     )
     proc = subprocess.Popen([sys.executable, "-c", code])
     deadline = time.monotonic() + 60
-    while not list(tmp_path.glob(".d.h5.tmp*")) and time.monotonic() < deadline:
+    while not list(tmp_path.rglob(".episodes-*.h5.tmp*")) and time.monotonic() < deadline:
         time.sleep(0.1)
     time.sleep(0.5)  # mid-collection
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not path.exists()
-    assert list(tmp_path.glob(".d.h5.tmp*"))  # what the kill left
+    assert list(tmp_path.rglob(".episodes-*.h5.tmp*"))  # what the kill left
     collect("tworoom", 2, path, workers=1, progress=False)
-    assert path.exists() and not list(tmp_path.glob(".d.h5.tmp*"))
+    assert path.exists() and list(tmp_path.iterdir()) == [path]  # shards and leftovers gone
+
+
+def test_a_collection_resumed_after_a_kill_makes_the_same_file_and_redoes_no_shard(
+    tmp_path, monkeypatch
+):
+    """Finished shards survive a crash; the next run generates only the missing episodes
+    and joins a file equal, column by column, to an uninterrupted collection's."""
+    import h5py
+
+    from qantara.data import collect as collect_module
+    from qantara.errors import ConfigError
+
+    whole = tmp_path / "whole.h5"
+    collect("tworoom", 5, whole, seed=3, workers=1, progress=False, shard_episodes=2)
+    real_run, ran = collect_module._run, []
+
+    def crash_at_episode_3(job):
+        if job[1] == 3:
+            raise RuntimeError("killed")
+        ran.append(job[1])
+        return real_run(job)
+
+    path = tmp_path / "resumed.h5"
+    monkeypatch.setattr(collect_module, "_run", crash_at_episode_3)
+    with pytest.raises(RuntimeError, match="killed"):
+        collect("tworoom", 5, path, seed=3, workers=1, progress=False, shard_episodes=2)
+    parts = collect_module.parts_folder(path)
+    assert not path.exists() and ran == [0, 1, 2]
+    assert sorted(p.name for p in parts.glob("episodes-*.h5")) == ["episodes-0000000-0000002.h5"]
+    with pytest.raises(ConfigError, match="seed: 3 there, 4 now"):  # another collection
+        collect("tworoom", 5, path, seed=4, workers=1, progress=False, shard_episodes=2)
+    ran.clear()
+    monkeypatch.setattr(collect_module, "_run", lambda job: ran.append(job[1]) or real_run(job))
+    stats = collect("tworoom", 5, path, seed=3, workers=1, progress=False, shard_episodes=2)
+    assert ran == [2, 3, 4] and stats["resumed_episodes"] == 2 and not parts.exists()
+    with h5py.File(whole, "r") as a, h5py.File(path, "r") as b:
+        assert sorted(a) == sorted(b) and dict(a.attrs) == dict(b.attrs)
+        for k in a:
+            assert np.array_equal(a[k][()], b[k][()], equal_nan=a[k].dtype.kind == "f"), k
+    assert stats["env_steps"] == int(h5py.File(path, "r")["ep_len"][()].sum()) - 5
 
 
 def test_a_killed_checkpoint_write_is_cleared_by_the_next_save(tworoom_file, tmp_path):

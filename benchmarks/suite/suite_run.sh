@@ -12,8 +12,9 @@
 # expert with action noise 0.2, as the benchmark's. Reacher's recipe also weighs the state
 # loss 1, not 3 (config.ENV_CPU_OVERRIDES, which `qantara train` picks from the data's env).
 #
-# Safe to run again: collection is skipped when the file exists, training resumes from the
-# run's last checkpoint, export and evaluation replace their outputs atomically.
+# Safe to run again: collection is skipped when the file exists (a killed one resumes from
+# its finished shards), training resumes from the run's last checkpoint, export and
+# evaluation replace their outputs atomically.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 # a cell records the code that made it: refused from uncommitted code (src, benchmarks, the

@@ -170,7 +170,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="qantara", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
 
-    c = sub.add_parser("collect", help="generate an offline dataset with a scripted collector")
+    c = sub.add_parser(
+        "collect",
+        help="generate an offline dataset with a scripted collector",
+        description="Generate an offline dataset with a scripted collector. Episodes are "
+        "committed in shards of 50 under OUT.parts/; the same command run again after a kill "
+        "generates only the missing shards.",
+    )
     c.add_argument("env", choices=envs.names())
     c.add_argument("--episodes", type=int, required=True)
     c.add_argument("--out", required=True)

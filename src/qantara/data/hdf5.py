@@ -75,13 +75,14 @@ def _pixel_compression() -> dict:
 class EpisodeWriter:
     """Append episodes (dicts of equal-length per-step arrays) to a new HDF5 file.
 
-    Use as a context manager; the file appears under `path` only on a clean exit.
+    Use as a context manager; the file appears under `path` only on a clean exit, with
+    `attrs` as they are then.
     """
 
     def __init__(self, path: str | os.PathLike, attrs: dict | None = None, chunk_rows: int = 64):
         self.path = Path(path)
         self.tmp = atomic.temp_path(self.path)
-        self.attrs = attrs or {}
+        self.attrs = dict(attrs or {})
         self.chunk_rows = chunk_rows
         self.f: h5py.File | None = None
         self.rows = 0
@@ -93,8 +94,6 @@ class EpisodeWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic.remove_stale(self.path.parent, self.path.name)  # a killed writer's leftovers
         self.f = h5py.File(self.tmp, "w", track_order=True)
-        for k, v in self.attrs.items():
-            self.f.attrs[k] = v
         return self
 
     def _create(self, name: str, arr: np.ndarray) -> None:
@@ -168,6 +167,8 @@ class EpisodeWriter:
     def __exit__(self, exc_type, exc, tb):
         try:
             if exc_type is None:
+                for k, v in self.attrs.items():  # written on commit: set until then
+                    self.f.attrs[k] = v
                 self.f.create_dataset(
                     "ep_len", data=np.asarray(self.ep_len, np.int32), track_times=False
                 )
