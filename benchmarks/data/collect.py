@@ -12,6 +12,12 @@ results/data/collect-<env>[-<policy>].json.
     python benchmarks/data/collect.py pusht --episodes 50
     python benchmarks/data/collect.py reacher --episodes 40 [--policy random]
     python benchmarks/data/collect.py cube --episodes 10 --render-every 5 [--policy plan]
+
+--from-data PATH measures a dataset already collected (the suite's whole training set, say)
+instead of collecting a sample: the same figures, no rate, the file's collection attrs beside.
+
+    python benchmarks/data/collect.py cube --from-data data/cube-cpu.h5 \
+        --out results/data/collect-cube-suite-train.json
 """
 
 from __future__ import annotations
@@ -160,6 +166,34 @@ STATS = {
 }
 
 
+def data_figures(env: str, path: Path) -> dict:
+    with h5py.File(path) as f:
+        figures = {"episode_steps": lengths(f)}
+        if env in STATS:
+            figures.update(STATS[env](f))
+    figures["started_solved"] = started_solved(env, path, max_windows=2000)
+    return figures
+
+
+def measure_existing(env: str, path: Path) -> dict:
+    if not path.is_file():
+        raise SystemExit(f"--from-data: no dataset at {path}")
+    with h5py.File(path) as f:
+        attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+        n_eps = len(f["ep_len"])
+    if attrs.get("env") != env:
+        raise SystemExit(f"--from-data: {path} holds env {attrs.get('env')!r}, not {env!r}")
+    return {
+        "command": "python benchmarks/data/collect.py " + shlex.join(sys.argv[1:]),
+        "env": env,
+        "dataset": str(path),
+        "dataset_bytes": path.stat().st_size,
+        "episodes": n_eps,
+        "collection_attrs": attrs,
+        "data": data_figures(env, path),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("env", choices=envs.names())
@@ -169,7 +203,12 @@ def main() -> None:
     ap.add_argument("--look", choices=["fast", "original"], help="cube, reacher: rendering look")
     ap.add_argument("--policy", help="the collector (see qantara collect)")
     ap.add_argument("--out")
+    ap.add_argument("--from-data", type=Path, help="measure this dataset; collect nothing")
     args = ap.parse_args()
+    if args.from_data:
+        out = Path(args.out or f"results/data/collect-{args.env}-{args.from_data.stem}.json")
+        write_result(out, measure_existing(args.env, args.from_data))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "data.h5"
         steps = envs.spec(args.env).episode_steps
@@ -191,11 +230,7 @@ def main() -> None:
         doc = {"command": "python benchmarks/data/collect.py " + shlex.join(sys.argv[1:]), **rate}
         doc.pop("path")
         doc["bytes_per_row"] = path.stat().st_size / (rate["env_steps"] + rate["episodes"])
-        with h5py.File(path) as f:
-            doc["data"] = {"episode_steps": lengths(f)}
-            if args.env in STATS:
-                doc["data"].update(STATS[args.env](f))
-        doc["data"]["started_solved"] = started_solved(args.env, path, max_windows=2000)
+        doc["data"] = data_figures(args.env, path)
     default = envs.spec(args.env).policies[:1]
     suffix = f"-{args.policy}" if args.policy and (args.policy,) != default else ""
     out = Path(args.out or f"results/data/collect-{args.env}{suffix}.json")
