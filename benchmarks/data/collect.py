@@ -36,9 +36,12 @@ from _timing import write_result  # noqa: E402
 
 from qantara import envs  # noqa: E402
 from qantara.data.collect import collect  # noqa: E402
+from qantara.data.hdf5 import env_attribute, open_dataset  # noqa: E402
 from qantara.data.stats import started_solved  # noqa: E402
+from qantara.errors import DatasetError  # noqa: E402
 
 GOAL = 25
+COMMAND = "python benchmarks/data/collect.py " + shlex.join(sys.argv[1:])
 
 
 def windows(ep_len, ep_off):
@@ -176,15 +179,13 @@ def data_figures(env: str, path: Path) -> dict:
 
 
 def measure_existing(env: str, path: Path) -> dict:
-    if not path.is_file():
-        raise SystemExit(f"--from-data: no dataset at {path}")
-    with h5py.File(path) as f:
+    with open_dataset(path) as f:  # a missing or unreadable file: a DatasetError naming it
+        if env_attribute(path, f) != env:
+            raise DatasetError(f"{path}: holds env {f.attrs.get('env')!r}, not {env!r}")
         attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
         n_eps = len(f["ep_len"])
-    if attrs.get("env") != env:
-        raise SystemExit(f"--from-data: {path} holds env {attrs.get('env')!r}, not {env!r}")
     return {
-        "command": "python benchmarks/data/collect.py " + shlex.join(sys.argv[1:]),
+        "command": COMMAND,
         "env": env,
         "dataset": str(path),
         "dataset_bytes": path.stat().st_size,
@@ -227,7 +228,7 @@ def main() -> None:
             collector_kwargs=kw,
             env_kwargs=env_kw,
         )
-        doc = {"command": "python benchmarks/data/collect.py " + shlex.join(sys.argv[1:]), **rate}
+        doc = {"command": COMMAND, **rate}
         doc.pop("path")
         doc["bytes_per_row"] = path.stat().st_size / (rate["env_steps"] + rate["episodes"])
         doc["data"] = data_figures(args.env, path)
