@@ -35,11 +35,23 @@ from qantara.eval.evaluate import evaluate  # noqa: E402
 PARADIGMS = ["cem", "bc", "video_inverse"]
 
 
+# the start-kind rates an env's targets may be set on (Cube: unsolved starts; Push-T: goals
+# that need the block moved), kept per paradigm where the evaluation reports them
+KINDS = {"success_rate_unsolved_start": "unsolved", "success_rate_block_must_move": "must_move"}
+
+
 def rates(ckpt, data, episodes: int, seeds: tuple[int, ...], paradigms) -> dict:
     t0 = time.perf_counter()
     res = evaluate(ckpt, data, paradigms, episodes=episodes, seeds=seeds, latency_episodes=0)
-    out = {p: res["paradigms"][p]["success_rate"] for p in paradigms}
-    return {**out, "eval_seconds": time.perf_counter() - t0, "checkpoint": str(ckpt)}
+    out = {}
+    for p in paradigms:
+        r = res["paradigms"][p]
+        out[p] = r["success_rate"]
+        kinds = KINDS if r["started_solved"] else {**KINDS, "success_rate_unsolved_start": None}
+        out |= {f"{p}_{tag}": r[k] for k, tag in kinds.items() if tag and r.get(k) is not None}
+    first = res["paradigms"][paradigms[0]]
+    counts = {k: first[k] for k in ("started_solved", "episodes_block_must_move") if k in first}
+    return {**out, **counts, "eval_seconds": time.perf_counter() - t0, "checkpoint": str(ckpt)}
 
 
 def _existing(spec: str, steps: int, objective: dict) -> tuple[int, Path]:
@@ -65,8 +77,12 @@ def plot(points: list[dict], x: str, paradigms, out_png: Path, title: str) -> No
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
-    for p in paradigms:
-        ax.plot([r[x] for r in points], [r[p] for r in points], "o-", label=p)
+    for i, p in enumerate(paradigms):
+        ax.plot([r[x] for r in points], [r[p] for r in points], "o-", color=f"C{i}", label=p)
+        for tag, style in (("unsolved", "s--"), ("must_move", "^:")):
+            if all(f"{p}_{tag}" in r for r in points):
+                ys = [r[f"{p}_{tag}"] for r in points]
+                ax.plot([r[x] for r in points], ys, style, color=f"C{i}", label=f"{p}, {tag}")
     ax.set_xlabel(x.replace("_", " "))
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(-3, 103)
