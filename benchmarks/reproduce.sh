@@ -75,12 +75,15 @@ $P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
   --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
   --out "$R/experiments/goal-aware.json" --plot "$R/experiments/goal-aware.png"
 
-# --- the learning curve of a missed target: Push-T's CEM, at a suite run's kept checkpoints
+# --- the learning curves of missed targets (Push-T, Cube), at a suite run's kept checkpoints
 CURVE_AT=(--at 1000 2000 3000 5000)
 [ "${QUICK:-0}" = 1 ] && CURVE_AT=()  # a toy run keeps only its last step
 # makes: results/experiments/curve-pusht-steps.json results/experiments/curve-pusht-steps.png
-$P benchmarks/experiments/learning_curve.py steps --run "$RUNS/pusht-cpu-s11" "${CURVE_AT[@]}" \
-  --data "$D/pusht-eval.h5" --episodes "$EPISODES" --out "$R/experiments/curve-pusht-steps.json"
+# makes: results/experiments/curve-cube-steps.json results/experiments/curve-cube-steps.png
+for env in pusht cube; do
+  $P benchmarks/experiments/learning_curve.py steps --run "$RUNS/$env-cpu-s11" "${CURVE_AT[@]}" \
+    --data "$D/$env-eval.h5" --episodes "$EPISODES" --out "$R/experiments/curve-$env-steps.json"
+done
 
 # --- the paper's ablations: the training recipes, then the K sweeps on the suite's own
 # checkpoints (benchmarks/experiments/ablations.yaml), and the tables beside the paper's
