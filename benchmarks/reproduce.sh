@@ -75,7 +75,7 @@ $P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
   --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
   --out "$R/experiments/goal-aware.json" --plot "$R/experiments/goal-aware.png"
 
-# --- the learning curves of missed targets (Push-T, Cube), at a suite run's kept checkpoints
+# --- the learning curves of missed targets (Push-T, Cube, Reacher), at a suite run's kept checkpoints
 CURVE_AT=(--at 1000 2000 3000 5000)
 [ "${QUICK:-0}" = 1 ] && CURVE_AT=()  # a toy run keeps only its last step
 # makes: results/experiments/curve-pusht-steps.json results/experiments/curve-pusht-steps.png
@@ -84,6 +84,11 @@ for env in pusht cube; do
   $P benchmarks/experiments/learning_curve.py steps --run "$RUNS/$env-cpu-s11" "${CURVE_AT[@]}" \
     --data "$D/$env-eval.h5" --episodes "$EPISODES" --out "$R/experiments/curve-$env-steps.json"
 done
+# Reacher's target is CEM's alone (BC and video-inverse sit near the random policy, as in the paper)
+# makes: results/experiments/curve-reacher-steps.json results/experiments/curve-reacher-steps.png
+$P benchmarks/experiments/learning_curve.py steps --run "$RUNS/reacher-cpu-s33" "${CURVE_AT[@]}" \
+  --data "$D/reacher-eval.h5" --episodes "$EPISODES" --paradigms cem \
+  --out "$R/experiments/curve-reacher-steps.json"
 
 # --- the paper's ablations: the training recipes, then the K sweeps on the suite's own
 # checkpoints (benchmarks/experiments/ablations.yaml), and the tables beside the paper's
