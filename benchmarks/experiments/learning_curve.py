@@ -47,8 +47,9 @@ def rates(ckpt, data, episodes: int, seeds: tuple[int, ...], paradigms) -> dict:
     for p in paradigms:
         r = res["paradigms"][p]
         out[p] = r["success_rate"]
-        kinds = KINDS if r["started_solved"] else {**KINDS, "success_rate_unsolved_start": None}
-        out |= {f"{p}_{tag}": r[k] for k, tag in kinds.items() if tag and r.get(k) is not None}
+        for key, tag in KINDS.items():  # with no start solved, "unsolved" is the headline
+            if r.get(key) is not None and (tag != "unsolved" or r["started_solved"]):
+                out[f"{p}_{tag}"] = r[key]
     first = res["paradigms"][paradigms[0]]
     counts = {k: first[k] for k in ("started_solved", "episodes_block_must_move") if k in first}
     return {**out, **counts, "eval_seconds": time.perf_counter() - t0, "checkpoint": str(ckpt)}
