@@ -57,6 +57,9 @@ $P benchmarks/data/collect.py cube --episodes "${COLLECT[5]}" --render-every 5 -
 # --- experiments: SIGReg's weight at the cpu batch, chosen on validation starts (seed 778)
 # makes: results/experiments/validation/*
 STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/sigreg_validation.sh pusht
+# the baselines' cpu learning rates, 3 points each on the same kind of starts (Two-Room)
+STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/lr_sweep.sh lewm tworoom 5e-5 1.67e-4 5e-4
+STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/lr_sweep.sh gcbc tworoom 3e-4 1e-3 3e-3
 
 # --- the suite: 4 environments x train seeds 11, 22, 33, each cell's data, run, shipped
 # weights and evaluation (50 episodes x 3 eval seeds), then the table
