@@ -117,8 +117,9 @@ def _baseline(cfg: Config, model: str) -> Config:
         lewm = {**size, "depth": 6 if paper else 4}  # the release's depth, scaled as Qantara's
         cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, dropout=0.1, **lewm)
         cfg.objective = dataclasses.replace(cfg.objective, w_state=1.0, w_action=0.0)
-        # the cpu lr is scaled from the paper's as Qantara's is (1e-3 / 3e-4); a sweep on
-        # validation starts is to measure it
+        # the cpu lr is scaled from the paper's as Qantara's is (1e-3 / 3e-4); the sweep on
+        # Two-Room's validation starts kept it (CEM 96 / 96 / 94 at 5e-5 / 1.67e-4 / 5e-4,
+        # docs/results.md)
         cfg.train.lr = 5e-5 if paper else 5e-5 * (1e-3 / 3e-4)
     elif model == "gcbc":
         cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, **size)
