@@ -217,6 +217,9 @@ def test_sigreg_and_lr_sweeps_name_their_arms(tmp_path):
     assert "--objective.w_sigreg 0.09" in trains[0] and "--objective.w_sigreg 0.18" in trains[1]
     assert "runs/experiments/pusht-sigreg0.18-cpu-s11 " in trains[1]
     assert all("--model gcbc" in c for c in trains[2:]) and "--train.lr 1e-3" in trains[3]
+    exports = [c for c in log.read_text().splitlines() if c.startswith("export")]
+    assert all("--float16 predictor decoder" in c for c in exports[:2])
+    assert all(c.endswith("--float16 predictor") for c in exports[2:])  # GCBC has no decoder
     validation = tmp_path / "results" / "experiments" / "validation"
     assert (validation / "sigreg-pusht-sigreg0.18-cpu-s11-val778.json").exists()
     assert (validation / "lr-pusht-gcbc-lr1e-3-cpu-s11-val778.json").exists()

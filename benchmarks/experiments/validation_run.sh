@@ -42,7 +42,8 @@ $Q train --data "$D/$ENV-cpu.h5" --preset cpu --model "$MODEL" --steps "$STEPS" 
 cp "$RUN.summary.json" "$R/${PREFIX:-}$NAME-train.json"
 cp "$RUN/metrics.csv" "$R/${PREFIX:-}$NAME-metrics.csv"
 CKPT=$X/checkpoints/$NAME
-[ -d "$CKPT" ] || $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" \
-  --float16 predictor decoder
+HALF=(--float16 predictor decoder)
+[ "$MODEL" = gcbc ] && HALF=(--float16 predictor)  # GCBC has no decoder
+[ -d "$CKPT" ] || $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" "${HALF[@]}"
 $Q eval --checkpoint "$CKPT" --data "$VAL" --paradigm all \
   --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --out "$OUT"
