@@ -420,6 +420,20 @@ def test_resume_with_more_steps_extends_a_finished_run(tworoom_file, tmp_path, c
         train(tworoom_file, other, tmp_path / "run", progress=False, resume=True)
 
 
+def test_resuming_a_finished_run_reports_its_last_logged_terms(tworoom_file, tmp_path):
+    cfg = tiny_config()
+    cfg.train.steps, cfg.train.log_every = 4, 2
+    first = train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    same = tiny_config()
+    same.train.steps, same.train.log_every = 4, 2
+    again = train(tworoom_file, same, tmp_path / "run", progress=False, resume=True)
+    assert again["start_step"] == 4 and first["last"]
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        row = list(csv.DictReader(f))[-1]
+    assert int(row["step"]) == 4 and set(again["last"]) and "step" not in again["last"]
+    assert again["last"]["loss"] == pytest.approx(float(row["loss"]))
+
+
 def test_an_exported_checkpoint_names_the_commit_and_machine_that_trained_it(
     tworoom_file, tmp_path
 ):

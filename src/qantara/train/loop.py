@@ -78,6 +78,19 @@ def _truncate_metrics(path: Path, step: int) -> None:
     atomic.write_text(path, buf.getvalue())
 
 
+def _last_logged(path: Path) -> dict[str, float]:
+    """The loss terms of the metrics file's last row: what a resumed run that had no step
+    left to train reports as its last, instead of nothing."""
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f)]
+    if not rows:
+        return {}
+    skip = ("step", "lr", "seconds")
+    return {k: float(v) for k, v in rows[-1].items() if k not in skip and v not in ("", None)}
+
+
 def _seconds_before(doc: dict, metrics: Path, step: int) -> float:
     """The training time a resumed run had spent up to its checkpoint: saved in the
     checkpoint's meta, or for checkpoints older than that field, the metrics row at that
@@ -312,6 +325,8 @@ def train(
         if tb is not None:
             tb.close()
     elapsed = time.perf_counter() - t0
+    if not last and rank == 0:  # nothing left to train: the run's last logged terms
+        last = _last_logged(metrics_path)
     return {
         "steps": end,
         "total_steps": total,
