@@ -123,6 +123,7 @@ def _baseline(cfg: Config, model: str) -> Config:
         cfg.train.lr = 5e-5 if paper else 5e-5 * (1e-3 / 3e-4)
     elif model == "gcbc":
         cfg.predictor = PredictorConfig(latent_dim=D, action_dim=A, **size)
+        # lr: the preset's; the Two-Room sweep kept 1e-3 (GCBC 98 at 3e-4, 1e-3 and 3e-3)
         # no predicted latents to decode; SIGReg kept so the encoder is regularised alike
         cfg.objective = dataclasses.replace(cfg.objective, w_state=0.0, w_decoder=0.0)
     else:
