@@ -5,10 +5,10 @@ full recompute in fp32 (the reference), the cached-context rollout in fp32 (the
 cache alone), and both with the predictor in bf16 (what `plan.precision=auto`
 picks on CUDA and on CPUs with AMX). Horizon 5, 300 candidates, the preset's K;
 `--episodes` sets how many episodes are planned in lockstep. The CEM rows also count
-the floating-point work of one iteration (fp32, full and cached: `*_gflop`), so the
-rate and, with this host's matmul ceiling, the bound on its time can be read. The bf16
-rows are left out on a CPU without bf16 matrix units (`--bf16` forces them), where bf16
-is emulated two orders of magnitude slower and `auto` never picks it.
+the floating-point work of one iteration (counted in fp32, full and cached: `*_gflop`), so
+each precision's rate and, with this host's matmul ceiling, the bound on its time can be
+read. The bf16 rows are left out on a CPU without bf16 matrix units (`--bf16` forces them),
+where bf16 is emulated two orders of magnitude slower and `auto` never picks it.
 
     python benchmarks/speed/planning.py [--presets cpu paper] [--episodes 1 10] [--out ...] [--bf16]
 """
@@ -105,12 +105,13 @@ def bench_preset(name: str, repeats: int, episodes: int, labels: list[str]) -> d
             slow = paradigm == "cem" and path == "full" and name != "cpu"
             reps = max(2, repeats // 2) if slow else repeats
             row[f"{path}_{precision}_ms"] = 1000 * median_seconds(call, reps)
-            if paradigm == "cem" and precision == "fp32":  # the work, so a rate and a bound
-                with FlopCounterMode(display=False) as counter:
-                    call()
-                row[f"{path}_gflop"] = counter.get_total_flops() / 1e9
-                row[f"{path}_fp32_gflop_per_s"] = (
-                    row[f"{path}_gflop"] / row[f"{path}_fp32_ms"] * 1e3
+            if paradigm == "cem":  # the work (counted once, in fp32), so a rate and a bound
+                if precision == "fp32":  # labels list fp32 first
+                    with FlopCounterMode(display=False) as counter:
+                        call()
+                    row[f"{path}_gflop"] = counter.get_total_flops() / 1e9
+                row[f"{path}_{precision}_gflop_per_s"] = (
+                    row[f"{path}_gflop"] / row[f"{path}_{precision}_ms"] * 1e3
                 )
         ref = row["full_fp32_ms"]
         row["speedup_cache_fp32"] = ref / row["cached_fp32_ms"]
