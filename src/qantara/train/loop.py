@@ -84,7 +84,7 @@ def _last_logged(path: Path) -> dict[str, float]:
     if not path.exists():
         return {}
     with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f)]
+        rows = list(csv.DictReader(f))
     if not rows:
         return {}
     skip = ("step", "lr", "seconds")
