@@ -69,6 +69,14 @@ for env in tworoom pusht cube reacher; do
     bash benchmarks/suite/suite_run.sh "$env" "$seed" "$STEPS"
   done
 done
+# the baselines on the same data and evaluation starts: LeWM (CEM) and GCBC, same seeds
+for model in lewm gcbc; do
+  for env in tworoom pusht cube reacher; do
+    for seed in 11 22 33; do
+      bash benchmarks/suite/suite_run.sh "$env" "$seed" "$STEPS" "$model"
+    done
+  done
+done
 # makes: results/suite-cpu.json results/suite-cpu.md
 $P benchmarks/suite/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 
