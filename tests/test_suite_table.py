@@ -62,6 +62,17 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     assert "99.0" not in md and "| cube | not run | not run |" in md
 
 
+def test_a_host_is_named_with_its_bf16_units_where_its_flags_are_recorded():
+    def host(**prov):
+        return tables._host({"provenance": prov})
+
+    assert host(cpu="AMD EPYC") == "AMD EPYC"  # cells made before flags were recorded
+    assert host(cpu="AMD EPYC", cpu_flags=["avx2", "avx512_bf16"]) == "AMD EPYC (avx512_bf16)"
+    assert host(cpu="Xeon", cpu_flags=["avx512_bf16", "amx_bf16"]) == "Xeon (amx)"
+    assert host(cpu="AMD EPYC", cpu_flags=["avx2", "fma"]) == "AMD EPYC (no bf16)"
+    assert tables._host({}) == "unrecorded"
+
+
 def test_readme_copy_is_replaced_between_its_markers_only():
     t = tables
     text = f"intro\n{t.README_BEGIN}\nold table\n{t.README_END}\nafter\n"

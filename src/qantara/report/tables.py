@@ -69,7 +69,14 @@ def _cells(runs: list, paradigms) -> dict:
 
 
 def _host(doc: dict) -> str:
-    return (doc.get("provenance") or {}).get("cpu", "unrecorded")
+    """The CPU model, and its bf16 units where the cell recorded its flags (one model name,
+    such as "AMD EPYC", covers hosts with and without them)."""
+    prov = doc.get("provenance") or {}
+    cpu, flags = prov.get("cpu", "unrecorded"), prov.get("cpu_flags")
+    if flags is None:
+        return cpu
+    units = "amx" if "amx_bf16" in flags else "avx512_bf16" if "avx512_bf16" in flags else "no bf16"
+    return f"{cpu} ({units})"
 
 
 def _dirty(doc: dict) -> bool:
