@@ -120,7 +120,7 @@ def provenance(command: str | None = None) -> dict:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu": cpu_model(),
-        # one model name covers machines of different speed and bf16 units: the flags tell them apart
+        # one model name covers machines with and without bf16 units: the flags tell them apart
         "cpu_flags": cpu_flags(),
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
