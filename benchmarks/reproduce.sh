@@ -62,15 +62,10 @@ STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/lr_sweep.sh lewm
 STEPS="$STEPS" EPISODES="$EPISODES" bash benchmarks/experiments/lr_sweep.sh gcbc tworoom 3e-4 1e-3 3e-3
 
 # --- the suite: 4 environments x train seeds 11, 22, 33, each cell's data, run, shipped
-# weights and evaluation (50 episodes x 3 eval seeds), then the table
+# weights and evaluation (50 episodes x 3 eval seeds), Qantara's cells first, then the
+# baselines' (LeWM planned by CEM, GCBC) on the same data and starts; then the table
 # makes: results/suite/*
-for env in tworoom pusht cube reacher; do
-  for seed in 11 22 33; do
-    bash benchmarks/suite/suite_run.sh "$env" "$seed" "$STEPS"
-  done
-done
-# the baselines on the same data and evaluation starts: LeWM (CEM) and GCBC, same seeds
-for model in lewm gcbc; do
+for model in qantara lewm gcbc; do
   for env in tworoom pusht cube reacher; do
     for seed in 11 22 33; do
       bash benchmarks/suite/suite_run.sh "$env" "$seed" "$STEPS" "$model"
