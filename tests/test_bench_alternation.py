@@ -45,3 +45,37 @@ def test_median_seconds_warms_up_then_times_each_repeat():
     calls = []
     assert timing.median_seconds(lambda: calls.append(1), repeats=3, warmup=2) >= 0
     assert len(calls) == 5
+
+
+def _eval_chunk(seed: int, wall: float, solved: list[bool], rows=None) -> dict:
+    """One eval seed's `qantara eval` document, as much of it as eval_wall.py reads."""
+    rows = rows or list(range(len(solved)))
+    eps = [
+        {"seed": seed, "start_row": r, "first_success_step": 3 if ok else None}
+        for r, ok in zip(rows, solved)
+    ]
+    para = {"per_episode": eps, "wall_seconds": wall / 2, "predictor_precision": "float32"}
+    return {"wall_seconds_total": wall, "paradigms": {"cem": para, "bc": dict(para)}}
+
+
+def test_eval_wall_sums_chunk_walls_and_pairs_outcomes_episode_by_episode():
+    import importlib.util
+    from pathlib import Path
+
+    import pytest
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "speed" / "eval_wall.py"
+    spec = importlib.util.spec_from_file_location("eval_wall", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    before = [_eval_chunk(0, 10.0, [True, False]), _eval_chunk(1, 30.0, [False, False])]
+    after = [_eval_chunk(0, 6.0, [True, True]), _eval_chunk(1, 14.0, [False, False])]
+    out = mod.summarise({"before": before, "after": after})
+    assert out["wall_seconds"] == {"before": 40.0, "after": 20.0}
+    assert out["after_over_before"] == 0.5
+    assert out["success_rate"]["cem_before"] == 25.0 and out["success_rate"]["cem_after"] == 50.0
+    assert out["episodes_whose_outcome_differs"]["cem"] == 1 and out["episodes_per_paradigm"] == 4
+    assert out["paradigm_wall_seconds"]["bc_after_s"] == 10.0
+    other = [_eval_chunk(0, 6.0, [True, True], rows=[5, 6]), after[1]]
+    with pytest.raises(RuntimeError, match="different episodes"):
+        mod.summarise({"before": before, "after": other})

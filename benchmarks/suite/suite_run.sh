@@ -82,8 +82,13 @@ HALF=()
 [ -z "$FLOAT16" ] || HALF=(--float16 $FLOAT16)
 $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" "${HALF[@]}"
 cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
+# PLAN_PRECISION pins the predictor's inference precision (default: the checkpoint's `auto`,
+# bf16 for CEM on CPUs with bf16 units): PLAN_PRECISION=fp32 evaluates a cell as the cells
+# made before `auto` took bf16 on AVX512-BF16 CPUs were, so that its CEM compares with theirs
+PRECISION=()
+[ -z "${PLAN_PRECISION:-}" ] || PRECISION=(--plan.precision "$PLAN_PRECISION")
 $Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \
   --seed 0 --eval-seeds "$SEEDS" --latency-episodes 5 --out "$R/suite/$NAME.json" \
-  --gif "$R/suite/$NAME.gif"
+  --gif "$R/suite/$NAME.gif" "${PRECISION[@]}"
 # the shipped checkpoint's model card lists what its evaluation measured
 $Q card "$CKPT" --metrics "$R/suite/$NAME.json"
