@@ -76,6 +76,14 @@ done
 $P benchmarks/suite/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" "${README_TABLE[@]}"
 
 # --- experiments on the suite's checkpoints: goal-aware BC against CEM and BC
+# makes: results/experiments/validation/precision-pusht-cpu-s11-cem*-val778.json
+# CEM's predictor in bf16 against fp32 on the same validation starts (what decided that
+# plan.precision auto takes bf16 on CPUs with bf16 units); the suite's Push-T seed-11 weights
+for p in fp32 bf16; do
+  $Q eval --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-val778.h5" --paradigm all \
+    --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --plan.precision $p \
+    --out "$R/experiments/validation/precision-pusht-cpu-s11-cem$p-val778.json"
+done
 # makes: results/experiments/goal-aware.json results/experiments/goal-aware.png
 $P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
   --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
@@ -138,8 +146,6 @@ $P benchmarks/speed/step_parts.py --data "$D/pusht-cpu.h5" --repeats "$REPEATS" 
   --out "$R/speed/step-parts.json"
 # makes: results/speed/encoder-layers.json
 $P benchmarks/speed/encoder_layers.py --repeats 9 --out "$R/speed/encoder-layers.json"
-# makes: results/speed/matmul-ceiling.json
-$P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling.json"
 if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (bf16 units)
   # makes: results/speed/planning-xeon.json results/speed/train-throughput-xeon.json
   $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \
@@ -150,6 +156,20 @@ if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (b
   $P benchmarks/speed/bf16_training.py --data "$D/tworoom-cpu.h5" \
     --steps $((STEPS < 300 ? 30 : 300)) --out "$R/speed/bf16-training.json" \
     --plot "$R/speed/bf16-training.png"
+elif grep -q avx512_bf16 /proc/cpuinfo 2>/dev/null; then  # an AMD EPYC with AVX512-BF16
+  # makes: results/speed/matmul-ceiling-epyc-bf16.json results/speed/planning-epyc-bf16.json
+  $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling-epyc-bf16.json"
+  $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \
+    --out "$R/speed/planning-epyc-bf16.json"
+  # a Push-T cell's whole evaluation before (7968ad6: auto = fp32 CEM on this CPU) and after
+  # (99d2a78: auto = bf16 CEM) the precision change, on the suite's seed-11 weights
+  # makes: results/speed/eval-wall-pusht.json
+  $P benchmarks/speed/eval_wall.py --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-eval.h5" \
+    --baseline 7968ad6 --after 99d2a78 --seeds "$SEEDS" --episodes "$EPISODES" \
+    --out "$R/speed/eval-wall-pusht.json"
+else  # AVX2 only: fp32
+  # makes: results/speed/matmul-ceiling.json
+  $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling.json"
 fi
 
 # --- reliability: SIGKILLs and resumes against an uninterrupted run; fuzzed inputs

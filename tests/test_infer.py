@@ -307,15 +307,14 @@ def test_auto_precision_keeps_one_row_paradigms_in_fp32_on_cpu():
 
 
 @pytest.mark.parametrize("amx, avx512_bf16", [(False, False), (True, False), (False, True)])
-def test_auto_precision_takes_bf16_for_cem_on_any_cpu_with_bf16_units(
-    monkeypatch, amx, avx512_bf16
-):
+def test_auto_precision_takes_bf16_for_cem_only_on_cpus_with_amx(monkeypatch, amx, avx512_bf16):
+    # AVX512-BF16 alone (an AMD EPYC) keeps fp32: bf16 is a named option there
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
     monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
-    want = torch.bfloat16 if amx or avx512_bf16 else torch.float32
+    want = torch.bfloat16 if amx else torch.float32
     assert inference_dtype("auto", "cpu", large_calls=True) == want
     assert inference_dtype("auto", "cpu", large_calls=False) == torch.float32  # BC's one row
-    assert inference_dtype("fp32", "cpu") == torch.float32  # a named precision always wins
+    assert inference_dtype("bf16", "cpu") == torch.bfloat16  # a named precision always wins
 
 
 def test_cached_and_full_cem_pick_the_same_elites_every_iteration(monkeypatch):

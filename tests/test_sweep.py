@@ -95,7 +95,11 @@ def _suite_cell(suite, ckpts, env, seed, weights: bytes, rates, plan=None):
         "plan": plan or {"state_steps": 2, "action_steps": 2},
         "checkpoint_sha256": hashlib.sha256(weights).hexdigest(),
         "paradigms": {
-            "cem": {"success_rate": float(sum(rates) / 3), "success_rate_per_seed": rates}
+            "cem": {
+                "success_rate": float(sum(rates) / 3),
+                "success_rate_per_seed": rates,
+                "predictor_precision": "float32",
+            }
         },
     }
     (suite / f"{env}-cpu-s{seed}.json").write_text(json.dumps(cell))
@@ -137,6 +141,7 @@ def test_inference_sweeps_evaluate_the_suite_checkpoint_at_every_other_value(tmp
     assert all("pusht-cpu-s11 " in c and "--paradigm cem" in c for c in evals)
     assert all("--eval-seeds 2" in c and "--latency-episodes 0" in c for c in evals)
     assert {c.split("--plan.state_steps ")[1].split()[0] for c in evals} == {"1", "4"}
+    assert all("--plan.precision fp32" in c for c in evals)  # the suite cell's own precision
     assert "suite    pusht cem-K2 s11" in out
     assert "does not hold the weights" in out and "no suite cell" in out  # s22, s33 wait
     again = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout

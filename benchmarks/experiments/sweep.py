@@ -10,7 +10,8 @@ exists is skipped, so running the sweep again after a kill goes on where it stop
 Then the inference sweeps: `qantara eval` of the suite's own checkpoint
 (SUITE_CHECKPOINTS/ENV-cpu-sSEED, default checkpoints/; its weights checked by sha256
 against the suite cell SUITE/ENV-cpu-sSEED.json, default results/suite/) on the suite's
-evaluation set (DATA/ENV-eval.h5) with one plan flag set, into
+evaluation set (DATA/ENV-eval.h5) with one plan flag set, at the predictor precision the
+suite cell's paradigm ran in, into
 RESULTS/inference/ENV-SWEEPVALUE-cpu-sSEED.json. The value the suite cell planned with is
 not run (its row is the suite cell's); a cell whose suite cell, checkpoint or data is not
 there yet waits.
@@ -88,7 +89,16 @@ def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: b
     cmd += ["--paradigm", sweep["paradigm"], "--episodes", str(doc.get("episodes", 50))]
     cmd += ["--seed", "0", "--eval-seeds", str(doc.get("eval_seeds", 2))]
     cmd += ["--latency-episodes", "0", f"--{sweep['flag']}", value, "--out", str(out)]
+    # at the precision the suite cell's paradigm ran in, so that the row compares with the
+    # cell's own value whatever `auto` picks on this host (bf16 CEM on bf16-unit CPUs)
+    ran = cell["paradigms"].get(sweep["paradigm"], {}).get("predictor_precision")
+    if ran in PRECISION_FLAGS:
+        cmd += ["--plan.precision", PRECISION_FLAGS[ran]]
     return "ran" if subprocess.run(cmd).returncode == 0 else "failed"
+
+
+# a saved evaluation's `predictor_precision` -> the `plan.precision` value that runs it
+PRECISION_FLAGS = {"float32": "fp32", "bfloat16": "bf16"}
 
 
 def main() -> None:

@@ -82,9 +82,10 @@ HALF=()
 [ -z "$FLOAT16" ] || HALF=(--float16 $FLOAT16)
 $Q export "$RUN/$(printf 'step_%07d' "$STEPS")" --out "$CKPT" "${HALF[@]}"
 cp "$RUN/metrics.csv" "$R/suite/$NAME-metrics.csv"
-# PLAN_PRECISION pins the predictor's inference precision (default: the checkpoint's `auto`,
-# bf16 for CEM on CPUs with bf16 units): PLAN_PRECISION=fp32 evaluates a cell as the cells
-# made before `auto` took bf16 on AVX512-BF16 CPUs were, so that its CEM compares with theirs
+# PLAN_PRECISION names the predictor's inference precision (default: the checkpoint's `auto`:
+# bf16 CEM on CUDA and AMX CPUs, fp32 elsewhere). PLAN_PRECISION=bf16 runs CEM 1.7x faster on
+# an AVX512-BF16 EPYC, not shown level with fp32 there (docs/speed.md, Planning): a cell so
+# made names its precision and compares only with cells of the same precision
 PRECISION=()
 [ -z "${PLAN_PRECISION:-}" ] || PRECISION=(--plan.precision "$PLAN_PRECISION")
 $Q eval --checkpoint "$CKPT" --data "$D/$ENV-eval.h5" --paradigm all --episodes "$EPISODES" \

@@ -319,21 +319,15 @@ class BCCEM(GoalAwareBC):
         return self.plan_cem(z[:, -1:], a[:, :0], z_goal, g, rows, init=init, iterations=its)
 
 
-def cpu_bf16_units() -> bool:
-    """Whether this CPU multiplies bf16 matrices natively: AMX tiles or AVX512-BF16. On
-    an AVX512-BF16 EPYC bf16 products run 4.4x fp32's rate
-    (results/speed/matmul-ceiling-epyc-bf16.json); without either, bf16 is emulated ~100x
-    slower than fp32 (results/speed/matmul-ceiling.json, `bf16_probe_512`)."""
-    checks = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
-    return any(getattr(torch.cpu, name, lambda: False)() for name in checks)
-
-
 def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> torch.dtype:
     """The predictor's inference precision. 'auto' = bf16 where matmuls run natively
-    in bf16: CUDA, and CPUs with bf16 units (`cpu_bf16_units`) for paradigms with
-    `large_calls` (one-row calls are slower in bf16 on a CPU); fp32 elsewhere. On CPUs
-    with bf16 units, CEM in bf16 was measured level with fp32 on validation starts
-    (docs/speed.md, Planning)."""
+    in bf16: CUDA, and CPUs with AMX tiles for paradigms with `large_calls` (one-row
+    calls are slower in bf16 on a CPU); fp32 elsewhere (bf16 emulation is slower).
+
+    On a CPU with AVX512-BF16 but no AMX (an AMD EPYC), `bf16` is a named option: a Push-T
+    cell's evaluation took 0.59x fp32's wall time, CEM's success 8.7 against 11.3 on the
+    same 150 episodes (12 against 8 on 50 validation starts), so `auto` stays fp32 there
+    (results/speed/eval-wall-pusht.json, docs/speed.md)."""
     if precision == "fp32":
         return torch.float32
     if precision == "bf16":
@@ -342,8 +336,8 @@ def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> t
         raise ConfigError(f"precision must be 'auto', 'fp32' or 'bf16', got {precision!r}")
     if str(device).startswith("cuda"):
         return torch.bfloat16
-    units = cpu_bf16_units()
-    return torch.bfloat16 if str(device) == "cpu" and units and large_calls else torch.float32
+    amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
+    return torch.bfloat16 if str(device) == "cpu" and amx and large_calls else torch.float32
 
 
 def predictor_in(model: WorldModel, dtype: torch.dtype):
