@@ -90,7 +90,7 @@ def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: b
     cmd += ["--seed", "0", "--eval-seeds", str(doc.get("eval_seeds", 2))]
     cmd += ["--latency-episodes", "0", f"--{sweep['flag']}", value, "--out", str(out)]
     # at the precision the suite cell's paradigm ran in, so that the row compares with the
-    # cell's own value whatever `auto` picks on this host (bf16 CEM on bf16-unit CPUs)
+    # cell's own value whatever `auto` picks on this host (bf16 CEM on AMX CPUs)
     ran = cell["paradigms"].get(sweep["paradigm"], {}).get("predictor_precision")
     if ran in PRECISION_FLAGS:
         cmd += ["--plan.precision", PRECISION_FLAGS[ran]]

@@ -85,8 +85,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data", required=True)
-    ap.add_argument("--baseline", default=None, help="the before variant's commit (default: this checkout)")
-    ap.add_argument("--after", default=None, help="the after variant's commit (default: this checkout)")
+    here = "(default: this checkout)"
+    ap.add_argument("--baseline", default=None, help=f"the before variant's commit {here}")
+    ap.add_argument("--after", default=None, help=f"the after variant's commit {here}")
     ap.add_argument("--before-flags", default="", help="extra `qantara eval` flags, before")
     ap.add_argument("--after-flags", default="", help="extra `qantara eval` flags, after")
     ap.add_argument("--seeds", type=int, default=3, help="eval seeds 0..SEEDS-1, as the suite")
@@ -112,7 +113,11 @@ def main() -> None:
         chunks: dict[str, list[dict]] = {"before": [], "after": []}
         for s in tqdm(range(args.seeds), desc="eval seeds"):
             for k in ("before", "after") if s % 2 == 0 else ("after", "before"):
-                chunks[k].append(run_chunk(srcs[k], flags[k], s, args, tmp / f"{k}-s{s}.json"))
+                chunk = run_chunk(srcs[k], flags[k], s, args, tmp / f"{k}-s{s}.json")
+                ran = chunk["provenance"].get("git_commit")  # the package's own checkout
+                if ran != commits[k]:
+                    raise RuntimeError(f"{k}: ran commit {ran}, not {commits[k]}")
+                chunks[k].append(chunk)
     doc = {
         "command": "python benchmarks/speed/eval_wall.py " + shlex.join(sys.argv[1:]),
         "checkpoint": args.checkpoint,
