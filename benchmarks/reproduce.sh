@@ -158,6 +158,10 @@ if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (b
     --plot "$R/speed/bf16-training.png"
 elif grep -q avx512_bf16 /proc/cpuinfo 2>/dev/null; then  # an AMD EPYC with AVX512-BF16
   # makes: results/speed/matmul-ceiling-epyc-bf16.json results/speed/planning-epyc-bf16.json
+  # makes: results/speed/bf16-training-epyc-bf16.json results/speed/bf16-training-epyc-bf16.png
+  $P benchmarks/speed/bf16_training.py --data "$D/pusht-cpu.h5" \
+    --steps $((STEPS < 300 ? 30 : 300)) --out "$R/speed/bf16-training-epyc-bf16.json" \
+    --plot "$R/speed/bf16-training-epyc-bf16.png"
   $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling-epyc-bf16.json"
   $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \
     --out "$R/speed/planning-epyc-bf16.json"
