@@ -77,8 +77,8 @@ $P benchmarks/suite/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" 
 
 # --- experiments on the suite's checkpoints: goal-aware BC against CEM and BC
 # makes: results/experiments/validation/precision-pusht-cpu-s11-cem*-val778.json
-# CEM's predictor in bf16 against fp32 on the same validation starts (what decided that
-# plan.precision auto takes bf16 on CPUs with bf16 units); the suite's Push-T seed-11 weights
+# CEM's predictor in bf16 against fp32 on the same validation starts, the suite's Push-T
+# seed-11 weights (with eval-wall-pusht.json below: why auto stays fp32 on AVX512-BF16 CPUs)
 for p in fp32 bf16; do
   $Q eval --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-val778.h5" --paradigm all \
     --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --plan.precision $p \

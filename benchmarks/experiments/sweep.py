@@ -43,6 +43,10 @@ from qantara.report.ablations import (
 ROOT = Path(__file__).resolve().parents[2]
 
 
+# a saved evaluation's `predictor_precision` -> the `plan.precision` value that runs it
+PRECISION_FLAGS = {"float32": "fp32", "bfloat16": "bf16"}
+
+
 def run_cell(doc: dict, recipe: str, env: str, seed: int) -> int:
     """One cell through suite_run.sh; its return code."""
     results = doc.get("results", "results/experiments/ablations")
@@ -95,10 +99,6 @@ def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: b
     if ran in PRECISION_FLAGS:
         cmd += ["--plan.precision", PRECISION_FLAGS[ran]]
     return "ran" if subprocess.run(cmd).returncode == 0 else "failed"
-
-
-# a saved evaluation's `predictor_precision` -> the `plan.precision` value that runs it
-PRECISION_FLAGS = {"float32": "fp32", "bfloat16": "bf16"}
 
 
 def main() -> None:

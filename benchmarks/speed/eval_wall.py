@@ -95,7 +95,7 @@ def main() -> None:
     ap.add_argument("--latency-episodes", type=int, default=5)
     ap.add_argument("--out", default="results/speed/eval-wall-pusht.json")
     args = ap.parse_args()
-    from _timing import rev_sha, worktree
+    from _timing import worktree
     from tqdm import tqdm
 
     from qantara.provenance import provenance
@@ -108,7 +108,7 @@ def main() -> None:
                 srcs[k], commits[k] = ROOT / "src", provenance()["git_commit"]
             else:
                 sha, tree = stack.enter_context(worktree(rev))
-                srcs[k], commits[k] = tree / "src", rev_sha(sha)
+                srcs[k], commits[k] = tree / "src", sha  # worktree yields the full sha
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory()))
         chunks: dict[str, list[dict]] = {"before": [], "after": []}
         for s in tqdm(range(args.seeds), desc="eval seeds"):
