@@ -292,9 +292,24 @@ def test_bf16_inference_copies_the_predictor_and_stays_close():
     with torch.no_grad():
         ref = rollout(model.predictor, z, z.new_zeros(R, 0, A), acts, 2, 1.0, 3, xi=xi)
         low = rollout(pred16, z, z.new_zeros(R, 0, A), acts, 2, 1.0, 3, xi=xi)
-    assert low.dtype == torch.bfloat16
-    err = (low.float() - ref).norm() / ref.norm()
+    # the residual anchor keeps the latents' fp32: only the head's delta is bf16
+    assert low.dtype == torch.float32
+    err = (low - ref).norm() / ref.norm()
     assert err < 0.03, err
+
+
+def test_a_bf16_copy_adds_its_delta_to_the_fp32_anchor_unrounded():
+    model, cfg = _random_model(9)
+    pred16 = predictor_in(model, torch.bfloat16)
+    last = [m for m in pred16.state_head.modules() if isinstance(m, torch.nn.Linear)][-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)  # delta = 0: z_hat must be z_t itself, to the last bit
+    R, D, A = 4, cfg.predictor.latent_dim, cfg.predictor.action_dim
+    z = torch.randn(R, 1, D, generator=torch.Generator().manual_seed(1)) * 3 + 0.1234567
+    assert not torch.equal(z.bfloat16().float(), z)  # bf16 would round these
+    with torch.no_grad():
+        zh = rollout(pred16, z, z.new_zeros(R, 0, A), torch.randn(R, 1, A), 1, 1.0, 3)
+    assert zh.dtype == torch.float32 and torch.equal(zh, z[:, 0])
 
 
 def test_auto_precision_keeps_one_row_paradigms_in_fp32_on_cpu():

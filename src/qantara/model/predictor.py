@@ -279,8 +279,10 @@ class Predictor(nn.Module):
         B, n, _ = z_slots.shape
         dev, dt = z_slots.device, self.z_in.weight.dtype
         # inputs follow the weights' precision (a bf16 copy for fast inference)
+        # but not the residual anchor: z_hat = z_prev + delta keeps z_prev's precision, so a
+        # bf16 copy does not round every candidate's latent to 8 mantissa bits before CEM
+        # ranks their distances to the goal
         a_slots, z_slots = a_slots.to(dt), z_slots.to(dt)
-        z_prev = None if z_prev is None else z_prev.to(dt)
         a_tok = self.a_in(a_slots)
         if first_block == 0:
             a_tok = torch.cat([self.start_token.expand(B, 1, -1).to(a_tok.dtype), a_tok[:, 1:]], 1)
@@ -412,7 +414,7 @@ class Predictor(nn.Module):
             return delta
         if z_prev is None:
             raise ValueError("residual state head needs z_prev (the clean previous latent)")
-        return z_prev + delta
+        return z_prev + delta.to(z_prev.dtype)
 
 
 def index_cache(cache: KVCache, rows: torch.Tensor) -> KVCache:
