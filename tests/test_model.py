@@ -329,3 +329,22 @@ def test_dropout_sits_after_the_output_projection_and_both_mlp_linears(monkeypat
     W, H = cfg.predictor.width, cfg.predictor.mlp_dim
     per_block = [(W, 0.5), (H, 0.5), (W, 0.5)]  # attention output, after GELU, second Linear
     assert seen == per_block * cfg.predictor.depth
+
+
+def test_group_norm_runs_in_fp32_under_autocast_and_is_plain_group_norm_otherwise():
+    from qantara.model.layers import Float32GroupNorm
+
+    g = torch.Generator().manual_seed(0)
+    ours, plain = Float32GroupNorm(8, 16), torch.nn.GroupNorm(8, 16)
+    with torch.no_grad():
+        ours.weight.normal_(generator=g), ours.bias.normal_(generator=g)
+    plain.load_state_dict(ours.state_dict())  # same keys: checkpoints load either way
+    x = torch.randn(2, 16, 5, 5, generator=g) * 4 + 10
+    assert torch.equal(ours(x), plain(x))
+    conv = torch.nn.Conv2d(16, 16, 1)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        h = conv(x)
+        y = ours(h)
+    assert h.dtype == y.dtype == torch.bfloat16
+    want = plain(h.float()).bfloat16()
+    assert torch.equal(y, want)

@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..errors import ConfigError
-from .layers import mlp_bn_head
+from .layers import Float32GroupNorm, mlp_bn_head
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -93,10 +93,10 @@ class CNNBackbone(nn.Module):
             down = nn.Conv2d(c_in, c, 4, 4, 0) if i == 0 and cfg.cnn_stem == 4 else None
             layers += [
                 down or nn.Conv2d(c_in, c, 4, 2, 1),
-                nn.GroupNorm(8, c),
+                Float32GroupNorm(8, c),
                 nn.GELU(),
                 nn.Conv2d(c, c, 3, 1, 1),
-                nn.GroupNorm(8, c),
+                Float32GroupNorm(8, c),
                 nn.GELU(),
             ]
             c_in = c
@@ -171,7 +171,7 @@ class Decoder(nn.Module):
                 ]
             else:
                 up = [nn.ConvTranspose2d(c_in, c_out, 4, 2, 1)]
-            layers += [*up, nn.GroupNorm(8, c_out), nn.GELU()]
+            layers += [*up, Float32GroupNorm(8, c_out), nn.GELU()]
         if cfg.kind == "upsample":
             layers.append(nn.Conv2d(channels[-1], 3, 3, 1, 1))
         else:

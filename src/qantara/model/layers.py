@@ -1,4 +1,4 @@
-"""Building blocks: RMSNorm, RoPE on block indices, sinusoidal time embedding."""
+"""Building blocks: RMSNorm, RoPE on block indices, sinusoidal time embedding, fp32 GroupNorm."""
 
 from __future__ import annotations
 
@@ -114,3 +114,19 @@ class TokenBatchNorm(nn.BatchNorm1d):
             self.num_batches_tracked += 1
         y = (xf - mean) / torch.sqrt(var + self.eps) * self.weight + self.bias
         return y.to(x.dtype).reshape(shape)
+
+
+class Float32GroupNorm(nn.GroupNorm):
+    """GroupNorm computed in fp32 and returned in its input's dtype.
+
+    CPU autocast leaves group_norm in the dtype it is given, so after a bf16 conv it ran in
+    bf16: slower than fp32 on an AVX512-BF16 CPU (profile of the cpu preset's step), with
+    statistics over whole feature maps summed in 8 mantissa bits. In fp32 it is nn.GroupNorm.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dtype == torch.float32:
+            return super().forward(x)
+        w = None if self.weight is None else self.weight.float()
+        b = None if self.bias is None else self.bias.float()
+        return F.group_norm(x.float(), self.num_groups, w, b, self.eps).to(x.dtype)
