@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 from qantara.report import ablations
@@ -187,3 +188,32 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
     assert "| gamma0 | 10.0 +- 0.0 (1) | 5.0 +- 0.0 (1) | not run | 31.5 +- 43.4 |" in (
         ablations.appendix_markdown(extra, {})
     )
+
+
+def test_final_state_losses_are_the_last_window_and_marked_at_ten_times_the_reference(tmp_path):
+    results, suite = tmp_path / "abl", tmp_path / "suite"
+    (results / "suite").mkdir(parents=True)
+    suite.mkdir()
+
+    def metrics(path, early, late):  # 1000 steps logged every 10; the last 500 at `late`
+        rows = ["step,loss,loss_z"] + [
+            f"{s},1.0,{early if s <= 500 else late}" for s in range(10, 1001, 10)
+        ]
+        path.write_text("\n".join(rows) + "\n")
+
+    metrics(suite / "pusht-cpu-s11-metrics.csv", 0.5, 0.02)
+    metrics(suite / "pusht-cpu-s22-metrics.csv", 0.5, 0.04)
+    metrics(results / "suite" / "pusht-drop-policy-cpu-s11-metrics.csv", 0.5, 0.03)
+    metrics(results / "suite" / "pusht-drop-policy-cpu-s22-metrics.csv", 0.5, 0.6)
+    doc = {
+        "results": str(results),
+        "recipes": {"drop-policy": []},
+        "cells": [{"recipes": ["drop-policy"], "envs": ["pusht", "cube"], "seeds": [11, 22]}],
+    }
+    losses = ablations.state_losses(doc, suite)
+    assert list(losses) == ["pusht"]  # Cube: no run of either kind
+    ref, drop = losses["pusht"]["reference"], losses["pusht"]["drop-policy"]
+    assert ref["seeds"] == pytest.approx({"11": 0.02, "22": 0.04})
+    assert drop["ratio"] == pytest.approx({"11": 1.0, "22": 20.0})
+    md = ablations.state_loss_markdown(losses)
+    assert "| pusht | drop-policy | s11 0.0300 (1.00x), s22 0.6000 (20.00x!) |" in md

@@ -5,7 +5,8 @@ and the reference row from the suite's own cells (results/suite/ENV-cpu-sSEED.js
 appendix rows (residual, gamma, dropout: Push-T) and the inference sweeps (K of CEM's state
 axis, of BC's and video-inverse's action axis: RESULTS/inference/), each beside the paper's.
 Per recipe and column: the mean and population std over training seeds, the number of
-seeds, and a dagger where the std exceeds 15 SR (the paper's collapse mark).
+seeds, and a dagger where the std exceeds 15 SR (the paper's collapse mark); last, each
+trained cell's final state loss against the reference's (RESULTS/suite/*-metrics.csv).
 
     python benchmarks/experiments/ablation_table.py [--sweep benchmarks/experiments/ablations.yaml]
 """
@@ -30,6 +31,8 @@ from qantara.report.ablations import (  # noqa: E402
     inference_table,
     load,
     markdown,
+    state_loss_markdown,
+    state_losses,
     table,
 )
 
@@ -46,6 +49,7 @@ def main() -> None:
         doc["results"] = args.results
     rows = table(doc, args.suite)
     extra, k_rows = appendix(doc, args.suite), inference_table(doc, args.suite)
+    losses = state_losses(doc, args.suite)
     write_result(
         args.out,
         {
@@ -57,10 +61,12 @@ def main() -> None:
             "paper_appendix_pusht_cem": PAPER_APPENDIX,
             "inference": k_rows,
             "paper_k_cem": PAPER_K_CEM,
+            "final_state_loss": losses,
         },
     )
     atomic.write_text(
-        args.out.with_suffix(".md"), markdown(rows) + "\n" + appendix_markdown(extra, k_rows)
+        args.out.with_suffix(".md"),
+        markdown(rows) + "\n" + appendix_markdown(extra, k_rows) + state_loss_markdown(losses),
     )
 
 

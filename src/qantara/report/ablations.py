@@ -6,6 +6,7 @@ ablation_table.py writes the tables."""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 from pathlib import Path
@@ -212,6 +213,70 @@ def inference_table(doc: dict, suite: Path) -> dict:
                 row[env] = stats and {**stats, "suite": from_suite}
             out[name][value] = row
     return out
+
+
+# the paper's collapse by loss: a collapsed seed's state loss plateaus near 10x the reference's
+COLLAPSE_LOSS_RATIO = 10.0
+FINAL_STEPS = 500  # the window a run's final state loss is averaged over
+
+
+def final_state_loss(metrics: Path, steps: int = FINAL_STEPS) -> float | None:
+    """loss_z averaged over a run's last `steps` logged steps (its metrics.csv), or None."""
+    if not metrics.is_file():
+        return None
+    with metrics.open() as f:
+        rows = [r for r in csv.DictReader(f) if r.get("loss_z") not in (None, "")]
+    if not rows:
+        return None
+    last = int(rows[-1]["step"])
+    return float(np.mean([float(r["loss_z"]) for r in rows if int(r["step"]) > last - steps]))
+
+
+def state_losses(doc: dict, suite: Path) -> dict:
+    """env -> recipe -> {seed: final state loss, "ratio": {seed: its ratio to the reference
+    mean}} for the reference (the suite's cells) and every recipe run on env. A recipe that
+    samples other taus averages its state loss over other points, so a ratio near 1 says
+    "no collapse", not "the same fit"."""
+    ablations = Path(doc.get("results", "results/experiments/ablations")) / "suite"
+    out: dict = {}
+    for recipe, env, seed in cells(doc):
+        out.setdefault(env, {"reference": {}})
+        ref = final_state_loss(suite / f"{env}-cpu-s{seed}-metrics.csv")
+        if ref is not None:
+            out[env]["reference"][str(seed)] = ref
+        loss = final_state_loss(ablations / f"{env}-{recipe}-cpu-s{seed}-metrics.csv")
+        if loss is not None:
+            out[env].setdefault(recipe, {})[str(seed)] = loss
+    for by_recipe in out.values():
+        ref = list(by_recipe["reference"].values())
+        mean = float(np.mean(ref)) if ref else None
+        for recipe, seeds in by_recipe.items():
+            ratio = {s: v / mean for s, v in seeds.items()} if mean else {}
+            by_recipe[recipe] = {"seeds": seeds, "ratio": ratio}
+    return {env: r for env, r in out.items() if len(r) > 1}
+
+
+def state_loss_markdown(losses: dict) -> str:
+    """One line per (env, recipe): each seed's final state loss and its ratio."""
+    if not losses:
+        return ""
+    lines = [
+        f"Final state loss (loss_z over the last {FINAL_STEPS} steps) per train seed and "
+        f"its ratio to the reference's mean on that env; ! marks >= "
+        f"{COLLAPSE_LOSS_RATIO:g}x (the paper's collapsed seeds plateau near 10x)",
+        "",
+        "| env | recipe | per seed: loss (ratio) |",
+        "|---|---|---|",
+    ]
+    for env, by_recipe in losses.items():
+        for recipe, c in by_recipe.items():
+            parts = []
+            for s, v in c["seeds"].items():
+                r = c["ratio"].get(s)
+                mark = "" if r is None else f" ({r:.2f}x{'!' if r >= COLLAPSE_LOSS_RATIO else ''})"
+                parts.append(f"s{s} {v:.4f}{mark}")
+            lines.append(f"| {env} | {recipe} | {', '.join(parts)} |")
+    return "\n".join(lines) + "\n"
 
 
 def _fmt(c) -> str:
