@@ -78,12 +78,15 @@ $P benchmarks/suite/suite_table.py --suite "$R/suite" --out "$R/suite-cpu.json" 
 # --- experiments on the suite's checkpoints: goal-aware BC against CEM and BC
 # makes: results/experiments/validation/precision-pusht-cpu-s11-cem*-val778.json
 # CEM's predictor in bf16 against fp32 on the same validation starts, the suite's Push-T
-# seed-11 weights (with eval-wall-pusht.json below: why auto stays fp32 on AVX512-BF16 CPUs)
-for p in fp32 bf16; do
-  $Q eval --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-val778.h5" --paradigm all \
-    --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --plan.precision $p \
-    --out "$R/experiments/validation/precision-pusht-cpu-s11-cem$p-val778.json"
-done
+# seed-11 weights (with eval-wall-pusht.json below: why auto stays fp32 on AVX512-BF16 CPUs);
+# bf16 as today's code runs it, the state head's delta added to the fp32 anchor (the bf16
+# run before that change is results/archive/former-envs/precision-pusht-cpu-s11-cembf16-val778.json)
+$Q eval --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-val778.h5" --paradigm all \
+  --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --plan.precision fp32 \
+  --out "$R/experiments/validation/precision-pusht-cpu-s11-cemfp32-val778.json"
+$Q eval --checkpoint "$C/pusht-cpu-s11" --data "$D/pusht-val778.h5" --paradigm cem \
+  --episodes "$EPISODES" --seed 0 --eval-seeds 1 --latency-episodes 0 --plan.precision bf16 \
+  --out "$R/experiments/validation/precision-pusht-cpu-s11-cembf16anchor-val778.json"
 # makes: results/experiments/goal-aware.json results/experiments/goal-aware.png
 $P benchmarks/experiments/goal_aware.py --checkpoint "$C/{env}-cpu-s{seed}" \
   --data "$D/{env}-eval.h5" --episodes "$EPISODES" --eval-seeds "$SEEDS" \
@@ -158,10 +161,14 @@ if grep -q amx_bf16 /proc/cpuinfo 2>/dev/null; then  # an Intel host with AMX (b
     --plot "$R/speed/bf16-training.png"
 elif grep -q avx512_bf16 /proc/cpuinfo 2>/dev/null; then  # an AMD EPYC with AVX512-BF16
   # makes: results/speed/matmul-ceiling-epyc-bf16.json results/speed/planning-epyc-bf16.json
-  # makes: results/speed/bf16-training-epyc-bf16.json results/speed/bf16-training-epyc-bf16.png
+  # (results/archive/former-envs/bf16-training-epyc-bf16.* were made before Float32GroupNorm)
+  # makes: results/speed/bf16-training-epyc-bf16-gn32.json results/speed/bf16-training-epyc-bf16-gn32.png
   $P benchmarks/speed/bf16_training.py --data "$D/pusht-cpu.h5" \
-    --steps $((STEPS < 300 ? 30 : 300)) --out "$R/speed/bf16-training-epyc-bf16.json" \
-    --plot "$R/speed/bf16-training-epyc-bf16.png"
+    --steps $((STEPS < 300 ? 30 : 300)) --out "$R/speed/bf16-training-epyc-bf16-gn32.json" \
+    --plot "$R/speed/bf16-training-epyc-bf16-gn32.png"
+  # makes: results/speed/groupnorm-autocast.json
+  $P benchmarks/speed/groupnorm_autocast.py --repeats "$REPEATS_SHORT" \
+    --out "$R/speed/groupnorm-autocast.json"
   $P benchmarks/speed/matmul_ceiling.py --out "$R/speed/matmul-ceiling-epyc-bf16.json"
   $P benchmarks/speed/planning.py --presets cpu paper --episodes 1 --repeats "$REPEATS_SHORT" \
     --out "$R/speed/planning-epyc-bf16.json"
