@@ -120,8 +120,8 @@ class Float32GroupNorm(nn.GroupNorm):
     """GroupNorm computed in fp32 and returned in its input's dtype.
 
     CPU autocast leaves group_norm in the dtype it is given, so after a bf16 conv it ran in
-    bf16: slower than fp32 on an AVX512-BF16 CPU (profile of the cpu preset's step), with
-    statistics over whole feature maps summed in 8 mantissa bits. In fp32 it is nn.GroupNorm.
+    bf16, which on an AVX512-BF16 CPU made the cpu encoder's bf16 step 1.2x slower than this
+    (results/speed/groupnorm-autocast.json). In fp32 it is nn.GroupNorm.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
