@@ -44,9 +44,9 @@ def test_every_cited_results_file_has_a_producer_in_reproduce_sh():
     orphans = []
     for token, where in cited().items():
         glob = as_glob(token)
-        if token.endswith("/"):  # a folder: some step writes into it
-            if any(p.startswith(token) for p in patterns):
-                continue
+        folder = token if token.endswith("/") else token + "/"
+        if any(p.startswith(folder) for p in patterns):  # a folder: some step writes into it
+            continue
         made = any(
             fnmatch.fnmatch(token, p) or fnmatch.fnmatch(glob, p) or fnmatch.fnmatch(p, glob)
             for p in patterns
