@@ -326,7 +326,8 @@ def inference_dtype(precision: str, device="cpu", large_calls: bool = True) -> t
 
     On a CPU with AVX512-BF16 but no AMX (an AMD EPYC), `bf16` is a named option: a Push-T
     cell's evaluation took 0.59x fp32's wall time, CEM's success 8.7 against 11.3 on the
-    same 150 episodes (12 against 8 on 50 validation starts), so `auto` stays fp32 there
+    same 150 episodes (both before the fp32 residual anchor; with it, 10 against 8 on 50
+    validation starts: not resolved), so `auto` stays fp32 there
     (results/speed/eval-wall-pusht.json, docs/speed.md)."""
     if precision == "fp32":
         return torch.float32

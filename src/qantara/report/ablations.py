@@ -240,10 +240,11 @@ def state_losses(doc: dict, suite: Path) -> dict:
     ablations = Path(doc.get("results", "results/experiments/ablations")) / "suite"
     out: dict = {}
     for recipe, env, seed in cells(doc):
-        out.setdefault(env, {"reference": {}})
-        ref = final_state_loss(suite / f"{env}-cpu-s{seed}-metrics.csv")
-        if ref is not None:
-            out[env]["reference"][str(seed)] = ref
+        refs = out.setdefault(env, {"reference": {}})["reference"]
+        if str(seed) not in refs:  # each reference run read once, not once per recipe
+            ref = final_state_loss(suite / f"{env}-cpu-s{seed}-metrics.csv")
+            if ref is not None:
+                refs[str(seed)] = ref
         loss = final_state_loss(ablations / f"{env}-{recipe}-cpu-s{seed}-metrics.csv")
         if loss is not None:
             out[env].setdefault(recipe, {})[str(seed)] = loss
