@@ -1,8 +1,8 @@
 """A whole training run's wall time, this code against an earlier commit's, on one host.
 
     python benchmarks/speed/train_wall.py --baseline 52caa8e --data data/tworoom-cpu.h5 \
-        [--after REV] [--steps 5000] [--chunk 500] [--seed 11] \
-        [--out results/speed/tworoom-train-wall.json]
+        [--after REV] [--after-args="--train.precision bf16"] [--steps 5000] [--chunk 500] \
+        [--seed 11] [--out results/speed/tworoom-train-wall.json]
     python benchmarks/speed/train_wall.py --continue [--after REV]   # a stopped one, from --out
 
 Both runs are `qantara train --preset cpu --steps STEPS --seed SEED --resume` of their
@@ -14,7 +14,9 @@ sum of its chunks' training time (`seconds_this_process` of each chunk's summary
 excludes start-up). Both loss curves go into one plot beside the JSON.
 
 `--after REV` runs the later version from a worktree too (default: this checkout), so
-the checkout can change while a run goes on. `--continue` goes on with a stopped run
+the checkout can change while a run goes on. `--after-args` adds `qantara train` flags to
+the later version's run only (a training option such as bf16 autocast, timed against the
+earlier commit's default recipe). `--continue` goes on with a stopped run
 from its JSON's chunks, in the same alternation, each version from the commit it ran.
 """
 
@@ -53,15 +55,17 @@ def worker(args) -> None:
     loop.train = functools.update_wrapper(chunk, train)
     argv = ["train", "--data", args.data, "--preset", "cpu", "--steps", str(args.steps)]
     argv += ["--seed", str(args.seed), "--out", args.run, "--resume"]
+    argv += shlex.split(args.train_args or "")
     with open(os.devnull, "w") as devnull:  # the summary goes to the file, not stdout
         sys.stdout = devnull
         main(argv)
 
 
-def run_chunk(src: Path, run: Path, args, tmp: Path) -> dict:
+def run_chunk(src: Path, run: Path, args, tmp: Path, train_args: str = "") -> dict:
     out = tmp / "chunk.json"
     cmd = [sys.executable, __file__, "--worker", str(out), "--run", str(run), "--data", args.data]
     cmd += ["--steps", str(args.steps), "--chunk", str(args.chunk), "--seed", str(args.seed)]
+    cmd += [f"--train-args={train_args}"]  # "=": its value starts with "--"
     env = {**os.environ, "PYTHONPATH": str(src)}
     subprocess.run(cmd, check=True, env=env, cwd=tmp)
     return json.loads(out.read_text())
@@ -103,6 +107,9 @@ def main() -> None:
     ap.add_argument(
         "--continue", dest="resume", action="store_true", help="go on with --out's stopped run"
     )
+    ap.add_argument(
+        "--after-args", default="", help="qantara train flags for the later version's run only"
+    )
     ap.add_argument("--data")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--chunk", type=int, default=500)
@@ -111,6 +118,7 @@ def main() -> None:
     ap.add_argument("--out", default="results/speed/tworoom-train-wall.json")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--run", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--train-args", default="", help=argparse.SUPPRESS)
     ap.add_argument(
         "--report-only", action="store_true", help="rewrite --out from its chunks and the runs"
     )
@@ -121,6 +129,7 @@ def main() -> None:
     if old:  # the stopped run's settings win; its chunk times so far are kept
         for key in ("baseline", "steps", "chunk", "seed", "data"):
             setattr(args, key, old[key])
+        args.after_args = old.get("after_args", "")
         from _timing import rev_sha
 
         if old.get("after") and args.after and old["after"] != rev_sha(args.after):
@@ -164,7 +173,8 @@ def main() -> None:
             for k in order:
                 if len(seconds[k]) > c:  # this version finished chunk c before the stop
                     continue
-                done = run_chunk(srcs[k], names[k], args, tree.parent)
+                extra = args.after_args if k == "after" else ""
+                done = run_chunk(srcs[k], names[k], args, tree.parent, extra)
                 if Path(done["package"]) != srcs[k] / "qantara":
                     raise RuntimeError(f"{k}: ran {done['package']}, not {srcs[k]}")
                 # older versions report this process's time as `seconds`
@@ -190,6 +200,7 @@ def report(args, sha, names, seconds, chunks, command=None, old=None) -> None:
         "command": command or "python benchmarks/speed/train_wall.py " + shlex.join(sys.argv[1:]),
         "baseline": sha,
         "after": args.after,
+        "after_args": args.after_args,
         "steps": args.steps,
         "steps_done": n * args.chunk,
         "complete": n == chunks,
