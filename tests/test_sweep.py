@@ -168,12 +168,15 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
     for seed, rate in ((11, 10.0), (22, 50.0)):
         cell = {"paradigms": {"cem": {"success_rate": rate}, "bc": {"success_rate": 5.0}}}
         (results / "suite" / f"pusht-drop-policy-cpu-s{seed}.json").write_text(json.dumps(cell))
-        ref = {"paradigms": {"cem": {"success_rate": 80.0}}}
+        # a suite cell ran 3 eval seeds; the reference keeps the 2 the ablation cells ran
+        per_seed = [80.0, 80.0 + seed, 20.0]
+        ref = {"paradigms": {"cem": {"success_rate": 60.0, "success_rate_per_seed": per_seed}}}
         (suite / f"pusht-cpu-s{seed}.json").write_text(json.dumps(ref))
     (suite / "pusht-lewm-cpu-s11.json").write_text(json.dumps({"paradigms": {"cem": {}}}))
-    doc = {"results": str(results), "recipes": {"drop-policy": []}}
+    doc = {"results": str(results), "recipes": {"drop-policy": []}, "eval_seeds": 2}
     rows = ablations.table(doc, suite)
-    assert rows["reference"][0] == {"mean": 80.0, "std": 0.0, "seeds": 2}  # LeWM's cell left out
+    # (80 + 91) / 2 and (80 + 102) / 2, over seeds 11 and 22 only: LeWM's cell left out
+    assert rows["reference"][0] == {"mean": 88.25, "std": 2.75, "seeds": 2}
     assert rows["drop-policy"][0] == {"mean": 30.0, "std": 20.0, "seeds": 2}
     assert rows["drop-policy"][1] is None  # Cube not run
     md = ablations.markdown(rows)

@@ -137,12 +137,20 @@ def _stats(rates: list[float]) -> dict | None:
     return {"mean": float(np.mean(rates)), "std": float(np.std(rates)), "seeds": len(rates)}
 
 
-def _cell(files: list[Path], paradigm: str) -> dict | None:
+def _cell(files: list[Path], paradigm: str, first_seeds: int | None = None) -> dict | None:
+    """Stats over the files' rates; with `first_seeds`, each file's rate is the mean over
+    its first that many eval seeds (a suite cell ran 3, an ablation cell the first 2)."""
     rates = []
     for f in files:
         doc = json.loads(f.read_text())
-        if paradigm in doc.get("paradigms", {}):
-            rates.append(doc["paradigms"][paradigm]["success_rate"])
+        if paradigm not in doc.get("paradigms", {}):
+            continue
+        cell = doc["paradigms"][paradigm]
+        per_seed = cell.get("success_rate_per_seed")
+        if first_seeds and per_seed and len(per_seed) > first_seeds:
+            rates.append(float(np.mean(per_seed[:first_seeds])))
+        else:
+            rates.append(cell["success_rate"])
     return _stats(rates)
 
 
@@ -153,8 +161,9 @@ def _suite_files(suite: Path, env: str) -> list[Path]:
 
 
 def table(doc: dict, suite: Path, columns=None, recipes=None) -> dict:
-    """Per recipe (the reference first: the suite's cells), one cell per (env, paradigm) of
-    `columns` (Table 3's by default) over every recipe of the file not in the appendix."""
+    """Per recipe (the reference first: the suite's cells, over the same first eval seeds as
+    the ablation cells), one cell per (env, paradigm) of `columns` (Table 3's by default)
+    over every recipe of the file not in the appendix."""
     columns = columns or COLUMNS
     recipes = recipes or [r for r in doc["recipes"] if r not in PAPER_APPENDIX]
     ablations = Path(doc.get("results", "results/experiments/ablations")) / "suite"
@@ -164,9 +173,10 @@ def table(doc: dict, suite: Path, columns=None, recipes=None) -> dict:
         for env, paradigm in columns:
             if recipe == "reference":
                 files = _suite_files(suite, env)
+                row.append(_cell(files, paradigm, int(doc.get("eval_seeds", 2))))
             else:
                 files = sorted(ablations.glob(f"{env}-{recipe}-cpu-s*.json"))
-            row.append(_cell(files, paradigm))
+                row.append(_cell(files, paradigm))
         rows[recipe] = row
     return rows
 
@@ -296,7 +306,8 @@ def appendix_markdown(rows: dict, k_rows: dict) -> str:
     if rows:
         head = " | ".join(f"{e} {p}" for e, p in APPENDIX_COLUMNS)
         lines += [
-            "Appendix rows at cpu scale (residual, gamma, dropout): SR %, seeds in brackets; "
+            "Appendix rows at cpu scale (residual, gamma, dropout): SR %, seeds in brackets "
+            "(the reference over the cells' eval seeds); "
             "the paper's Push-T CEM beside (its reference there: 89.3 +- 1.7; dropout 0.1 it "
             "gives as a suite average only, 84.9 against 88.3 at p = 0)",
             "",
@@ -335,7 +346,8 @@ def markdown(rows: dict) -> str:
     head = " | ".join(f"{e} {p}" for e, p in COLUMNS)
     lines = [
         "Table 3 layout at cpu scale: SR % mean +- population std over training seeds "
-        "(seeds in brackets; + marks std > 15, the paper's collapse), paper beside it",
+        "(seeds in brackets; + marks std > 15, the paper's collapse), paper beside it; the "
+        "reference is the suite's cells over the first eval seeds, the ones each cell ran",
         "",
         f"| recipe | {head} |",
         "|---|" + "---|" * len(COLUMNS),
