@@ -166,6 +166,19 @@ elif grep -q avx512_bf16 /proc/cpuinfo 2>/dev/null; then  # an AMD EPYC with AVX
   $P benchmarks/speed/bf16_training.py --data "$D/pusht-cpu.h5" \
     --steps $((STEPS < 300 ? 30 : 300)) --out "$R/speed/bf16-training-epyc-bf16-gn32.json" \
     --plot "$R/speed/bf16-training-epyc-bf16-gn32.png"
+  # a whole Push-T cpu run at bf16 autocast against 05dc036's (the speed issue's baseline,
+  # its default fp32 recipe), alternating chunks; then the bf16 run scored on the validation
+  # starts as validation_run.sh scores a recipe (against sigreg-pusht-sigreg0.18-cpu-s11, fp32)
+  # makes: results/speed/train-wall-pusht.json results/speed/train-wall-pusht.png
+  rm -rf "$RUNS/train-wall-pusht"
+  $P benchmarks/speed/train_wall.py --baseline 05dc036 --after e73ac45 \
+    --after-args="--train.precision bf16 --train.keep_every 1000" --data "$D/pusht-cpu.h5" \
+    --steps "$STEPS" --chunk $((STEPS / 10)) --seed 11 --runs "$RUNS/train-wall-pusht" \
+    --out "$R/speed/train-wall-pusht.json"
+  mkdir -p "$RUNS/experiments"
+  ln -sfn "$(realpath "$RUNS/train-wall-pusht/after")" "$RUNS/experiments/pusht-bf16train-cpu-s11"
+  PREFIX=precision- STEPS="$STEPS" EPISODES="$EPISODES" TRAIN_ARGS="--train.precision bf16" \
+    bash benchmarks/experiments/validation_run.sh pusht bf16train
   # makes: results/speed/groupnorm-autocast.json
   $P benchmarks/speed/groupnorm_autocast.py --repeats "$REPEATS_SHORT" \
     --out "$R/speed/groupnorm-autocast.json"
