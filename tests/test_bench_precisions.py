@@ -20,6 +20,10 @@ def test_bf16_is_timed_only_where_the_cpu_has_bf16_units():
     assert timing.precisions(["avx2", "amx_bf16"]) == ["fp32", "bf16"]
     assert timing.precisions(["avx512f", "avx512_bf16"]) == ["fp32", "bf16"]
     assert timing.precisions([], force_bf16=True) == ["fp32", "bf16"]
+    # the same reading names a results cell's host (report/tables.py)
+    assert timing.bf16_units(["avx512_bf16", "amx_bf16"]) == "amx"
+    assert timing.bf16_units(["avx512f", "avx512_bf16"]) == "avx512_bf16"
+    assert timing.bf16_units(["avx2", "fma"]) == "no bf16"
     assert set(cpu_flags()) <= set(CPU_FLAGS)
 
 

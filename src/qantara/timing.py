@@ -7,7 +7,14 @@ from __future__ import annotations
 import statistics
 import time
 
-BF16_UNITS = ("avx512_bf16", "amx_bf16")
+
+def bf16_units(flags: list[str]) -> str:
+    """Which bf16 matrix units the CPU flags name: "amx", "avx512_bf16" or "no bf16" (one
+    model name, such as "AMD EPYC", covers hosts with and without them)."""
+    for flag, name in (("amx_bf16", "amx"), ("avx512_bf16", "avx512_bf16")):
+        if flag in flags:
+            return name
+    return "no bf16"
 
 
 def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
@@ -15,7 +22,7 @@ def precisions(flags: list[str], force_bf16: bool = False) -> list[str]:
     them (an AVX2-only host) a bf16 matmul runs two orders of magnitude slower than fp32
     (`bf16_probe_512` in results/speed/matmul-ceiling.json), so timing it at the paper's sizes
     takes many minutes and says only that."""
-    has_units = force_bf16 or any(f in flags for f in BF16_UNITS)
+    has_units = force_bf16 or bf16_units(flags) != "no bf16"
     return ["fp32", "bf16"] if has_units else ["fp32"]
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from qantara.timing import bf16_units
+
 ENVS = ("tworoom", "pusht", "cube", "reacher")
 PARADIGMS = ("cem", "bc", "video_inverse")
 PAPER = {  # full scale, the paper's Tables 1-2 (three training seeds)
@@ -73,10 +75,7 @@ def _host(doc: dict) -> str:
     such as "AMD EPYC", covers hosts with and without them)."""
     prov = doc.get("provenance") or {}
     cpu, flags = prov.get("cpu", "unrecorded"), prov.get("cpu_flags")
-    if flags is None:
-        return cpu
-    units = "amx" if "amx_bf16" in flags else "avx512_bf16" if "avx512_bf16" in flags else "no bf16"
-    return f"{cpu} ({units})"
+    return cpu if flags is None else f"{cpu} ({bf16_units(flags)})"
 
 
 def _dirty(doc: dict) -> bool:
