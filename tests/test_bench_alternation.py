@@ -79,3 +79,44 @@ def test_eval_wall_sums_chunk_walls_and_pairs_outcomes_episode_by_episode():
     other = [_eval_chunk(0, 6.0, [True, True], rows=[5, 6]), after[1]]
     with pytest.raises(RuntimeError, match="different episodes"):
         mod.summarise({"before": before, "after": other})
+
+
+def test_train_wall_gives_after_args_to_the_chunk_command_and_qantara_train(tmp_path, monkeypatch):
+    """--after-args reach the later version's `qantara train` through the chunk's own
+    command line (a value that starts with "--", even a lone flag)."""
+    import argparse
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    import qantara.cli
+    import qantara.train.loop as loop
+
+    script = Path(__file__).parents[1] / "benchmarks" / "speed" / "train_wall.py"
+    spec = importlib.util.spec_from_file_location("train_wall_under_test", script)
+    train_wall = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train_wall)
+    cmds = []
+    monkeypatch.setattr(train_wall.subprocess, "run", lambda cmd, **kw: cmds.append(cmd))
+    (tmp_path / "chunk.json").write_text("{}")
+    args = argparse.Namespace(data="d.h5", steps=10, chunk=5, seed=11)
+    train_wall.run_chunk(
+        tmp_path / "src", tmp_path / "run", args, tmp_path, "--train.precision bf16"
+    )
+    real_worker, seen = train_wall.worker, {}
+    monkeypatch.setattr(train_wall, "worker", lambda a: seen.update(vars(a)))
+    monkeypatch.setattr(sys, "argv", cmds[0][1:])
+    train_wall.main()  # the chunk process's parser reads them back
+    assert seen["train_args"] == "--train.precision bf16"
+    argv = []
+    monkeypatch.setattr(qantara.cli, "main", lambda a: argv.extend(a))
+    monkeypatch.setattr(loop, "train", loop.train)  # the worker wraps it; restored after
+    monkeypatch.setattr(sys, "stdout", sys.stdout)  # the worker silences stdout
+    real_worker(argparse.Namespace(**seen))
+    assert argv[:2] == ["train", "--data"] and "--resume" in argv
+    assert argv[-2:] == ["--train.precision", "bf16"]
+    cmds.clear()  # a lone flag, which argparse would take for an option without the "="
+    train_wall.run_chunk(tmp_path / "src", tmp_path / "run", args, tmp_path, "--train.compile")
+    monkeypatch.setattr(sys, "argv", cmds[0][1:])
+    train_wall.main()
+    assert seen["train_args"] == "--train.compile"

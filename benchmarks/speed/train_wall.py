@@ -65,7 +65,7 @@ def run_chunk(src: Path, run: Path, args, tmp: Path, train_args: str = "") -> di
     out = tmp / "chunk.json"
     cmd = [sys.executable, __file__, "--worker", str(out), "--run", str(run), "--data", args.data]
     cmd += ["--steps", str(args.steps), "--chunk", str(args.chunk), "--seed", str(args.seed)]
-    cmd += [f"--train-args={train_args}"]  # "=": its value starts with "--"
+    cmd += [f"--train-args={train_args}"]  # "=": a lone "--flag" value would read as an option
     env = {**os.environ, "PYTHONPATH": str(src)}
     subprocess.run(cmd, check=True, env=env, cwd=tmp)
     return json.loads(out.read_text())
