@@ -179,6 +179,11 @@ elif grep -q avx512_bf16 /proc/cpuinfo 2>/dev/null; then  # an AMD EPYC with AVX
   ln -sfn "$(realpath "$RUNS/train-wall-pusht/after")" "$RUNS/experiments/pusht-bf16train-cpu-s11"
   PREFIX=precision- STEPS="$STEPS" EPISODES="$EPISODES" TRAIN_ARGS="--train.precision bf16" \
     bash benchmarks/experiments/validation_run.sh pusht bf16train
+  # every run's final-window loss terms: the bf16 run against the suite's fp32 seeds
+  # makes: results/experiments/loss-windows-final.json
+  $P benchmarks/experiments/loss_windows.py --suite "$R/suite" "$R/experiments/validation" \
+    --column loss loss_z loss_a sigreg --windows 4500:5000 \
+    --out "$R/experiments/loss-windows-final.json"
   # makes: results/speed/groupnorm-autocast.json
   $P benchmarks/speed/groupnorm_autocast.py --repeats "$REPEATS_SHORT" \
     --out "$R/speed/groupnorm-autocast.json"

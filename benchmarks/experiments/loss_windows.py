@@ -1,8 +1,13 @@
-"""Mean of a logged training term over step windows, for every suite run's metrics file:
-where two runs' losses part (README, Reacher seeds).
+"""Mean of logged training terms over step windows, for every run's metrics file in the
+given folders: where two runs' losses part, or whether a run ends inside other runs' spread.
 
     python benchmarks/experiments/loss_windows.py --column sigreg --windows 1500:2500 4500:5000 \
         --out results/experiments/loss-windows.json
+    python benchmarks/experiments/loss_windows.py --suite results/suite \
+        results/experiments/validation --column loss loss_z loss_a sigreg --windows 4500:5000 \
+        --out results/experiments/loss-windows-final.json
+
+The file gives runs -> column -> window -> mean.
 """
 
 from __future__ import annotations
@@ -20,19 +25,20 @@ from qantara.report.tables import window_means  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--suite", default="results/suite")
-    ap.add_argument("--column", default="sigreg")
+    ap.add_argument("--suite", nargs="+", default=["results/suite"], help="folders of runs")
+    ap.add_argument("--column", nargs="+", default=["sigreg"])
     ap.add_argument("--windows", nargs="+", default=["1500:2500", "4500:5000"])
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     windows = [tuple(int(x) for x in w.split(":")) for w in a.windows]
+    files = sorted(p for folder in a.suite for p in Path(folder).glob("*-metrics.csv"))
     runs = {
-        p.name.removesuffix("-metrics.csv"): window_means(p, a.column, windows)
-        for p in sorted(Path(a.suite).glob("*-metrics.csv"))
+        p.name.removesuffix("-metrics.csv"): {c: window_means(p, c, windows) for c in a.column}
+        for p in files
     }
     doc = {
         "command": "python benchmarks/experiments/loss_windows.py " + shlex.join(sys.argv[1:]),
-        "column": a.column,
+        "columns": a.column,
         "runs": runs,
     }
     write_result(a.out, doc)

@@ -137,20 +137,21 @@ def _stats(rates: list[float]) -> dict | None:
     return {"mean": float(np.mean(rates)), "std": float(np.std(rates)), "seeds": len(rates)}
 
 
+def _rate(paradigm: dict, first_seeds: int | None = None) -> float:
+    """A paradigm's success rate; with `first_seeds`, the mean over its first that many eval
+    seeds (a suite cell ran 3, an ablation or inference cell the first 2)."""
+    per_seed = paradigm.get("success_rate_per_seed")
+    if first_seeds and per_seed and len(per_seed) > first_seeds:
+        return float(np.mean(per_seed[:first_seeds]))
+    return paradigm["success_rate"]
+
+
 def _cell(files: list[Path], paradigm: str, first_seeds: int | None = None) -> dict | None:
-    """Stats over the files' rates; with `first_seeds`, each file's rate is the mean over
-    its first that many eval seeds (a suite cell ran 3, an ablation cell the first 2)."""
     rates = []
     for f in files:
         doc = json.loads(f.read_text())
-        if paradigm not in doc.get("paradigms", {}):
-            continue
-        cell = doc["paradigms"][paradigm]
-        per_seed = cell.get("success_rate_per_seed")
-        if first_seeds and per_seed and len(per_seed) > first_seeds:
-            rates.append(float(np.mean(per_seed[:first_seeds])))
-        else:
-            rates.append(cell["success_rate"])
+        if paradigm in doc.get("paradigms", {}):
+            rates.append(_rate(doc["paradigms"][paradigm], first_seeds))
     return _stats(rates)
 
 
@@ -212,8 +213,7 @@ def inference_table(doc: dict, suite: Path) -> dict:
                     if cell is None:
                         continue
                     if suite_value(cell, sweep["flag"]) == value:
-                        per_seed = cell["paradigms"][p]["success_rate_per_seed"][:n_seeds]
-                        rates.append(float(np.mean(per_seed)))
+                        rates.append(_rate(cell["paradigms"][p], n_seeds))
                         from_suite = True
                         continue
                     g = inference_path(doc, name, env, int(seed), value)

@@ -71,8 +71,7 @@ def _cells(runs: list, paradigms) -> dict:
 
 
 def _host(doc: dict) -> str:
-    """The CPU model, and its bf16 units where the cell recorded its flags (one model name,
-    such as "AMD EPYC", covers hosts with and without them)."""
+    """The CPU model, and its bf16 units where the cell recorded its flags."""
     prov = doc.get("provenance") or {}
     cpu, flags = prov.get("cpu", "unrecorded"), prov.get("cpu_flags")
     return cpu if flags is None else f"{cpu} ({bf16_units(flags)})"
