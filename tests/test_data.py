@@ -4,7 +4,7 @@ import pytest
 
 from qantara.cli import main as cli
 from qantara.data.clips import ClipDataset, stats_path
-from qantara.data.hdf5 import DatasetError, EpisodeWriter
+from qantara.data.hdf5 import DatasetError, EpisodeWriter, content_sha256
 
 
 def _episode(n, A=2, H=8, seed=0):
@@ -193,6 +193,27 @@ def test_collect_cli_writes_file_and_rate(tmp_path):
 
     doc = json.loads(res.read_text())
     assert 3 <= doc["env_steps"] <= 60 and doc["env_steps_per_s"] > 0 and "command" in doc
+    assert doc["data_sha256"] == content_sha256(out)
+
+
+def test_the_content_digest_names_the_values_not_the_files_bytes(tmp_path):
+    """Written again with other chunks and compression, a file keeps its digest; one
+    changed value, and it changes."""
+    a = _write(tmp_path / "a.h5")
+    b = tmp_path / "b.h5"
+    with h5py.File(a) as src, h5py.File(b, "w") as dst:
+        for name in src:
+            arr = src[name][()]
+            rows = min(7, len(arr)) if arr.ndim else 0
+            kw = dict(chunks=(rows,) + arr.shape[1:], compression="gzip") if rows else {}
+            dst.create_dataset(name, data=arr, **kw)
+    assert a.read_bytes() != b.read_bytes()
+    assert content_sha256(a) == content_sha256(b) == content_sha256(a, rows_per_read=5)
+    with h5py.File(b, "r+") as f:
+        f["state"][3, 1] += 1.0
+    assert content_sha256(b) != content_sha256(a)
+    with pytest.raises(DatasetError, match="no such file"):
+        content_sha256(tmp_path / "missing.h5")
 
 
 def test_the_first_episode_fixes_the_columns(tmp_path):

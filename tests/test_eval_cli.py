@@ -105,6 +105,9 @@ def test_a_saved_evaluation_is_reused_only_for_what_it_measured(tiny_run, tworoo
 
     res = evaluate(tiny_run, tworoom_file, ["bc"], episodes=1, progress=False, latency_episodes=1)
     assert res["checkpoint_sha256"] == checkpoint.weights_sha256(tiny_run)
+    from qantara.data.hdf5 import content_sha256
+
+    assert res["data_sha256"] == content_sha256(tworoom_file)  # the episodes it measured
     saved = tmp_path / "cell.json"
     save_result(saved, res)
     args = (tiny_run, tworoom_file, "bc")

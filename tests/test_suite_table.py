@@ -62,6 +62,31 @@ def test_seeds_are_averaged_baselines_kept_apart_and_experiments_left_out(tmp_pa
     assert "99.0" not in md and "| cube | not run | not run |" in md
 
 
+def test_a_row_whose_runs_were_evaluated_on_different_data_is_marked(tmp_path):
+    """Runs record their evaluation data's content digest; a row mixing two digests (data
+    collected again and changed) says so, one digest or none recorded (older files) does not."""
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for name, digest in (
+        ("pusht-cpu-s11", "aa"),
+        ("pusht-lewm-cpu-s11", "aa"),
+        ("cube-cpu-s11", None),
+    ):
+        (suite / f"{name}.json").write_text(json.dumps({**_cell(10.0, 1.0), "data_sha256": digest}))
+    envs = tables.collect(suite)
+    assert "eval_data_sha256" not in envs["pusht"] and "eval_data_sha256" not in envs["cube"]
+    assert "Not comparable" not in tables.markdown(envs)
+    (suite / "pusht-gcbc-cpu-s22.json").write_text(
+        json.dumps({**_cell(5.0, 1.0), "data_sha256": "bb"})
+    )
+    envs = tables.collect(suite)
+    assert envs["pusht"]["eval_data_sha256"] == {
+        "aa": [str(suite / "pusht-cpu-s11.json"), str(suite / "pusht-lewm-cpu-s11.json")],
+        "bb": [str(suite / "pusht-gcbc-cpu-s22.json")],
+    }
+    assert "**Not comparable**: the runs of pusht were evaluated" in tables.markdown(envs)
+
+
 def test_a_host_is_named_with_its_bf16_units_where_its_flags_are_recorded():
     def host(**prov):
         return tables._host({"provenance": prov})

@@ -420,6 +420,31 @@ def test_resume_with_more_steps_extends_a_finished_run(tworoom_file, tmp_path, c
         train(tworoom_file, other, tmp_path / "run", progress=False, resume=True)
 
 
+def test_a_run_names_its_data_and_a_resume_on_other_data_says_so(tworoom_file, tmp_path, capsys):
+    import shutil
+
+    import h5py
+
+    from qantara.data.hdf5 import content_sha256
+
+    cfg = tiny_config()
+    cfg.train.steps = 2
+    first = train(tworoom_file, cfg, tmp_path / "run", progress=False)
+    digest = content_sha256(tworoom_file)
+    assert first["data_sha256"] == digest
+    assert checkpoint.read_doc(tmp_path / "run")["meta"]["data_sha256"] == digest
+    other = tmp_path / "other.h5"
+    shutil.copy(tworoom_file, other)
+    with h5py.File(other, "r+") as f:
+        f["pixels"][0, 0, 0, 0] ^= 1
+    longer = tiny_config()
+    longer.train.steps = 3
+    capsys.readouterr()
+    again = train(other, longer, tmp_path / "run", progress=False, resume=True)
+    err = capsys.readouterr().err
+    assert again["data_sha256"] != digest and "is not the data" in err and digest[:12] in err
+
+
 def test_resuming_a_finished_run_reports_its_last_logged_terms(tworoom_file, tmp_path):
     cfg = tiny_config()
     cfg.train.steps, cfg.train.log_every = 4, 2

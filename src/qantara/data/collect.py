@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from .. import atomic, envs
 from ..errors import ConfigError
-from .hdf5 import EpisodeWriter
+from .hdf5 import EpisodeWriter, content_sha256
 
 _worker_env = None
 _worker_args: tuple = ()
@@ -171,5 +171,6 @@ def collect(
         "workers": workers,
         "image_size": image_size,
         "path": str(Path(out)),
+        "data_sha256": content_sha256(out),  # what results measured on this file record
         "resumed_episodes": done,  # found done in OUT.parts/ by this run
     }

@@ -10,6 +10,7 @@ killed writer never leaves a half-file under the final name.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -198,6 +199,23 @@ def list_columns(f: h5py.File) -> dict[str, h5py.Dataset]:
 
     f.visititems(visit)
     return out
+
+
+def content_sha256(path: str | os.PathLike, rows_per_read: int = 4096) -> str:
+    """The sha256 of a dataset's content: each column's name, dtype, shape and values, in
+    name order. It names the episodes a result was measured on: a file collected again
+    from the same seed on another machine gets the same digest (the file's own bytes hold
+    HDF5 metadata and compression that may differ), any changed value a new one."""
+    h = hashlib.sha256()
+    with open_dataset(path) as f:
+        for name, d in sorted(list_columns(f).items()):
+            h.update(f"{name}|{d.dtype.str}|{d.shape}\n".encode())
+            if d.shape == ():
+                h.update(np.ascontiguousarray(d[()]).tobytes())
+                continue
+            for lo in range(0, d.shape[0], rows_per_read):
+                h.update(np.ascontiguousarray(d[lo : lo + rows_per_read]).tobytes())
+    return h.hexdigest()
 
 
 def validate(

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import atomic, checkpoint, envs
 from ..config import apply_plan
+from ..data.hdf5 import content_sha256
 from ..infer.policy import Policy, paradigm_class
 from ..provenance import cpu_model, provenance
 from .protocol import load_eval_data, measure_latency, run_episodes
@@ -43,6 +44,8 @@ def evaluate(
         "checkpoint": doc["folder"],
         "checkpoint_sha256": checkpoint.weights_sha256(doc["folder"]),
         "data": str(data_path),
+        # the episodes themselves: two results compare only on the same digest
+        "data_sha256": content_sha256(data_path),
         "episodes_per_seed": episodes,
         "eval_seeds": list(seeds),
         "plan": dataclasses.asdict(cfg.plan),

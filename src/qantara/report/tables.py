@@ -84,6 +84,17 @@ def _dirty(doc: dict) -> bool:
     return bool(flag)
 
 
+def data_digests(runs: list) -> dict:
+    """The evaluation data's content digests the runs (seed, file, doc) record, each with
+    its files: one key where every run was measured on the same episodes; files made
+    before evaluations recorded `data_sha256` are left out."""
+    out: dict = {}
+    for _, f, d in runs:
+        if d.get("data_sha256"):
+            out.setdefault(d["data_sha256"], []).append(str(f))
+    return out
+
+
 def _train_seconds(eval_json: Path) -> float | None:
     """The run's training wall time, from the summary suite_run.sh copies beside its eval."""
     f = eval_json.with_name(eval_json.stem + "-train.json")
@@ -118,6 +129,9 @@ def collect(suite: Path) -> dict:
                     "wall_hosts": [_host(d) for _, _, d in b],
                     **_cells(b, paradigms),
                 }
+        every = [r for key, rs in found.items() if key[0] == env for r in rs]
+        if len(data_digests(every)) > 1:  # a row must compare runs on the same episodes
+            row["eval_data_sha256"] = data_digests(every)
         if row:
             out[env] = row
     return out
@@ -226,6 +240,15 @@ def markdown(envs: dict) -> str:
         for c in group.values()
         if isinstance(c, dict)
     ]
+    mixed = [env for env, row in envs.items() if len(row.get("eval_data_sha256", {})) > 1]
+    if mixed:
+        lines += [
+            "",
+            "**Not comparable**: the runs of "
+            + ", ".join(mixed)
+            + " were evaluated on different data (their `data_sha256` differ; the files "
+            "under `eval_data_sha256` in the JSON)",
+        ]
     if any(c.get("dirty") for c in cells):
         lines += [
             "",

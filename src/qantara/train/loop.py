@@ -23,6 +23,7 @@ from tqdm import tqdm
 from .. import atomic, checkpoint
 from ..config import GOAL_OFFSET, Config, config_differences
 from ..data.clips import ClipDataset
+from ..data.hdf5 import content_sha256
 from ..distributed import all_ranks_agree, rank_and_world
 from ..errors import ConfigError, ResumeConfigMismatch, TrainingDiverged
 from ..model.world_model import WorldModel
@@ -193,15 +194,25 @@ def train(
     metrics_path = out_dir / "metrics.csv"
     writer = tb = None
     run_provenance = None  # the commit, packages and machine of this (part of the) run
+    data_sha256 = None  # the episodes it trains on (data.hdf5.content_sha256)
     if rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
         run_provenance = provenance()
+        data_sha256 = content_sha256(data_path)
+        saved = (doc or {}).get("meta", {}).get("data_sha256")
+        if saved and saved != data_sha256:
+            print(
+                f"warning: {data_path} is not the data {out_dir} was trained on so far "
+                f"(content sha256 {data_sha256[:12]}, the checkpoint's {saved[:12]})",
+                file=sys.stderr,
+            )
         # the resolved config, as this run (or this resumed part of it) trains under it
         atomic.write_json(
             out_dir / "run_config.json",
             {
                 "config": cfg.to_json(),
                 "data": str(data_path),
+                "data_sha256": data_sha256,
                 "start_step": start,
                 "provenance": run_provenance,
             },
@@ -308,6 +319,7 @@ def train(
                     keep_every=tc.keep_every,
                     meta={
                         "data": str(data_path),
+                        "data_sha256": data_sha256,
                         "total_steps": total,
                         "dataset_attrs": {k: str(v) for k, v in ds.attrs.items()},
                         "skipped_episodes": ds.skipped_episodes,
@@ -339,6 +351,7 @@ def train(
         "data_wait_seconds": loader.wait_seconds,
         "last": last,
         "out": str(out_dir),
+        "data_sha256": data_sha256,
         "precision": precision,
         # commit, dirty flags, packages, CPU model: what made this (part of the) run
         "provenance": run_provenance,
