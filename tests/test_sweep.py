@@ -193,6 +193,35 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
     )
 
 
+def test_the_ablation_table_names_an_env_whose_cells_saw_different_data(tmp_path):
+    """eval_data: the reference, trained and inference cells of an env must share the
+    evaluation data's digest; training summaries (their training data) are not cells."""
+    results, suite = tmp_path / "abl", tmp_path / "suite"
+    for d in (results / "suite", results / "inference", suite):
+        d.mkdir(parents=True)
+
+    def put(path, digest):
+        path.write_text(json.dumps({"paradigms": {}, "data_sha256": digest}))
+
+    put(suite / "pusht-cpu-s11.json", "aa")
+    put(suite / "pusht-lewm-cpu-s11.json", "zz")  # a baseline: not Table 3's reference
+    put(results / "suite" / "pusht-drop-policy-cpu-s11.json", "aa")
+    put(results / "suite" / "pusht-drop-policy-cpu-s11-train.json", "train-data")
+    put(results / "inference" / "reacher-cem-K4-cpu-s11.json", "rr")
+    doc = {"results": str(results), "recipes": {}, "inference": {}}
+    assert ablations.eval_data(doc, suite) == {}
+    put(results / "inference" / "pusht-cem-K4-cpu-s22.json", "bb")
+    assert ablations.eval_data(doc, suite) == {
+        "pusht": {
+            "aa": [
+                str(suite / "pusht-cpu-s11.json"),
+                str(results / "suite" / "pusht-drop-policy-cpu-s11.json"),
+            ],
+            "bb": [str(results / "inference" / "pusht-cem-K4-cpu-s22.json")],
+        }
+    }
+
+
 def test_final_state_losses_are_the_last_window_and_marked_at_ten_times_the_reference(tmp_path):
     results, suite = tmp_path / "abl", tmp_path / "suite"
     (results / "suite").mkdir(parents=True)

@@ -28,6 +28,7 @@ from qantara.report.ablations import (  # noqa: E402
     PAPER_K_CEM,
     appendix,
     appendix_markdown,
+    eval_data,
     inference_table,
     load,
     markdown,
@@ -50,6 +51,7 @@ def main() -> None:
     rows = table(doc, args.suite)
     extra, k_rows = appendix(doc, args.suite), inference_table(doc, args.suite)
     losses = state_losses(doc, args.suite)
+    mixed = eval_data(doc, args.suite)
     write_result(
         args.out,
         {
@@ -62,11 +64,22 @@ def main() -> None:
             "inference": k_rows,
             "paper_k_cem": PAPER_K_CEM,
             "final_state_loss": losses,
+            # env -> data_sha256 -> files, where cells were evaluated on different data
+            "eval_data_sha256_mixed": mixed,
         },
+    )
+    note = "".join(
+        f"\n**Not comparable**: {env}'s cells were evaluated on different data "
+        f"({len(d)} `data_sha256` values; `eval_data_sha256_mixed` in the JSON)\n"
+        for env, d in mixed.items()
     )
     atomic.write_text(
         args.out.with_suffix(".md"),
-        markdown(rows) + "\n" + appendix_markdown(extra, k_rows) + state_loss_markdown(losses),
+        markdown(rows)
+        + "\n"
+        + appendix_markdown(extra, k_rows)
+        + state_loss_markdown(losses)
+        + note,
     )
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 from ..errors import ConfigError
+from .tables import data_digests
 
 
 def load(path: Path) -> dict:
@@ -180,6 +181,27 @@ def table(doc: dict, suite: Path, columns=None, recipes=None) -> dict:
                 row.append(_cell(files, paradigm))
         rows[recipe] = row
     return rows
+
+
+def eval_data(doc: dict, suite: Path) -> dict:
+    """Per env whose cells (the suite's reference cells, the sweep's trained and inference
+    cells) record more than one evaluation-data digest: digest -> files. Empty when every
+    row compares runs on the same episodes."""
+    results = Path(doc.get("results", "results/experiments/ablations"))
+    cell = re.compile(r"-cpu-s\d+\.json$")  # evaluations, not the training summaries beside
+    envs = {e for e, _ in COLUMNS + APPENDIX_COLUMNS}
+    envs |= {e for sweep in (doc.get("inference") or {}).values() for e in sweep["envs"]}
+    out = {}
+    for env in sorted(envs):
+        files = _suite_files(suite, env)
+        for sub in ("suite", "inference"):
+            files += sorted((results / sub).glob(f"{env}-*-cpu-s*.json"))
+        files = [f for f in files if cell.search(f.name) and f.stat().st_size]
+        runs = [(None, f, json.loads(f.read_text())) for f in files]
+        digests = data_digests(runs)
+        if len(digests) > 1:
+            out[env] = digests
+    return out
 
 
 def appendix(doc: dict, suite: Path) -> dict:
