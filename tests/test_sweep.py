@@ -57,6 +57,19 @@ def test_each_cell_trains_its_recipe_and_a_second_run_skips_what_is_done(tmp_pat
     assert len(trains) == 1 and "pusht-uniform5-cpu-s22" in trains[0]
 
 
+def test_a_stop_file_ends_the_sweep_before_its_next_cell(tmp_path):
+    log, env = _fake_qantara(tmp_path)
+    env["CHECKPOINTS"] = str(tmp_path / "ckpt")
+    env["STOP_FILE"] = str(tmp_path / "stop")
+    results = tmp_path / "results" / "ablations"
+    cmd = [sys.executable, str(SWEEP), str(_sweep_file(tmp_path, results))]
+    (tmp_path / "stop").touch()
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    assert "stop:" in out and not log.exists() and not (tmp_path / "stop").exists()
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    assert "stop:" not in out and len(log.read_text().splitlines()) > 0  # removed: it goes on
+
+
 def test_an_unknown_recipe_in_a_cell_is_refused_by_name(tmp_path):
     sweep = _sweep_file(tmp_path, tmp_path / "r")
     doc = yaml.safe_load(sweep.read_text())

@@ -18,6 +18,10 @@ there yet waits.
 
     python benchmarks/experiments/sweep.py benchmarks/experiments/ablations.yaml \
         [--dry-run] [--only RECIPE_OR_SWEEP ...]
+
+To stop after the cell now running (a session's end near), create the file STOP_FILE
+(default runs/sweep.stop): the sweep checks it before each cell, removes it and exits 0,
+so no cell is cut off half-way.
 """
 
 from __future__ import annotations
@@ -101,6 +105,16 @@ def inference_cell(doc: dict, name: str, env: str, seed: int, value: str, dry: b
     return "ran" if subprocess.run(cmd).returncode == 0 else "failed"
 
 
+def stop_requested() -> bool:
+    """Whether STOP_FILE exists; it is removed, so the next run goes on."""
+    stop = Path(os.environ.get("STOP_FILE", "runs/sweep.stop"))
+    if not stop.exists():
+        return False
+    stop.unlink()
+    print(f"stop: {stop} was present (removed it)", flush=True)
+    return True
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sweep", type=Path)
@@ -127,6 +141,8 @@ def main() -> None:
         if result_path(doc, recipe, env, seed).exists():
             print(f"done     {env} {recipe} s{seed}", flush=True)
             continue
+        if not args.dry_run and stop_requested():
+            return
         print(f"{'todo' if args.dry_run else 'running'}  {env} {recipe} s{seed}", flush=True)
         if not args.dry_run:
             rc = run_cell(doc, recipe, env, seed)
@@ -134,6 +150,9 @@ def main() -> None:
                 sys.exit(f"sweep: {env} {recipe} s{seed} failed (exit {rc}); run again to resume")
     print(f"{len(inference)} inference cells", flush=True)
     for name, env, seed, value in inference:
+        if not args.dry_run and not inference_path(doc, name, env, seed, value).exists():
+            if stop_requested():
+                return
         what, _, why = inference_cell(doc, name, env, seed, value, args.dry_run).partition(": ")
         print(f"{what:8} {env} {name}{value} s{seed}" + (f" ({why})" if why else ""), flush=True)
         if what == "failed":
