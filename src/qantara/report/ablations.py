@@ -6,7 +6,6 @@ ablation_table.py writes the tables."""
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 from pathlib import Path
@@ -15,7 +14,7 @@ import numpy as np
 import yaml
 
 from ..errors import ConfigError
-from .tables import data_digests
+from .tables import data_digests, logged
 
 
 def load(path: Path) -> dict:
@@ -254,14 +253,11 @@ FINAL_STEPS = 500  # the window a run's final state loss is averaged over
 
 def final_state_loss(metrics: Path, steps: int = FINAL_STEPS) -> float | None:
     """loss_z averaged over a run's last `steps` logged steps (its metrics.csv), or None."""
-    if not metrics.is_file():
-        return None
-    with metrics.open() as f:
-        rows = [r for r in csv.DictReader(f) if r.get("loss_z") not in (None, "")]
+    rows = logged(metrics, "loss_z") if metrics.is_file() else []
     if not rows:
         return None
-    last = int(rows[-1]["step"])
-    return float(np.mean([float(r["loss_z"]) for r in rows if int(r["step"]) > last - steps]))
+    last = rows[-1][0]
+    return float(np.mean([v for s, v in rows if s > last - steps]))
 
 
 def state_losses(doc: dict, suite: Path) -> dict:

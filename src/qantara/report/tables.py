@@ -278,12 +278,19 @@ def splice(text: str, table: str) -> str:
     return f"{head}{README_BEGIN}\n{table}{README_END}{tail}"
 
 
-def window_means(path: Path, column: str, windows: list[tuple[int, int]]) -> dict:
-    """{"LO:HI": mean of `column` over logged rows with LO < step <= HI}.
-
-    A run without that term (a baseline's `loss_a`) leaves its cells empty: None."""
+def logged(path: Path, column: str) -> list[tuple[int, float]]:
+    """(step, value) of every row of a metrics.csv that logged `column` (none for a run
+    without that term, e.g. a baseline's `loss_a`)."""
     with open(path, newline="") as f:
-        rows = [(int(float(r["step"])), float(r[column])) for r in csv.DictReader(f) if r[column]]
+        rows = csv.DictReader(f)
+        return [(int(float(r["step"])), float(r[column])) for r in rows if r.get(column)]
+
+
+def window_means(path: Path, column: str, windows: list[tuple[int, int]]) -> dict:
+    """{"LO:HI": mean of `column` over logged rows with LO < step <= HI}, to 4 places.
+
+    A run without that term leaves its cells empty: None."""
+    rows = logged(path, column)
     out = {}
     for lo, hi in windows:
         vals = [v for s, v in rows if lo < s <= hi]
