@@ -27,6 +27,19 @@ def tiny_run(tworoom_file, tmp_path_factory):
     return run
 
 
+def load_script(relpath: str):
+    """A benchmark script (a path under the repository) imported as a module, so a test
+    can call its functions (the scripts are not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / relpath
+    spec = importlib.util.spec_from_file_location(f"script_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def tiny_config(model: str = "qantara"):
     """The cpu preset (of Qantara or a baseline) shrunk so a training step takes milliseconds."""
     from qantara.config import preset

@@ -59,15 +59,11 @@ def _eval_chunk(seed: int, wall: float, solved: list[bool], rows=None) -> dict:
 
 
 def test_eval_wall_sums_chunk_walls_and_pairs_outcomes_episode_by_episode():
-    import importlib.util
-    from pathlib import Path
-
     import pytest
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "speed" / "eval_wall.py"
-    spec = importlib.util.spec_from_file_location("eval_wall", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from .conftest import load_script
+
+    mod = load_script("benchmarks/speed/eval_wall.py")
     before = [_eval_chunk(0, 10.0, [True, False]), _eval_chunk(1, 30.0, [False, False])]
     after = [_eval_chunk(0, 6.0, [True, True]), _eval_chunk(1, 14.0, [False, False])]
     out = mod.summarise({"before": before, "after": after})
@@ -85,17 +81,14 @@ def test_train_wall_gives_after_args_to_the_chunk_command_and_qantara_train(tmp_
     """--after-args reach the later version's `qantara train` through the chunk's own
     command line (a value that starts with "--", even a lone flag)."""
     import argparse
-    import importlib.util
     import sys
-    from pathlib import Path
 
     import qantara.cli
     import qantara.train.loop as loop
 
-    script = Path(__file__).parents[1] / "benchmarks" / "speed" / "train_wall.py"
-    spec = importlib.util.spec_from_file_location("train_wall_under_test", script)
-    train_wall = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(train_wall)
+    from .conftest import load_script
+
+    train_wall = load_script("benchmarks/speed/train_wall.py")
     cmds = []
     monkeypatch.setattr(train_wall.subprocess, "run", lambda cmd, **kw: cmds.append(cmd))
     (tmp_path / "chunk.json").write_text("{}")

@@ -776,13 +776,9 @@ def test_goal_aware_benchmark_compares_every_variant_and_resumes(tiny_run, tworo
 
 def test_goal_aware_cem_rows_name_each_iteration_count_once():
     """The default's iteration count is its own row, never a second evaluation of it."""
-    import importlib.util
-    from pathlib import Path
+    from .conftest import load_script
 
-    path = Path(__file__).parents[1] / "benchmarks/experiments/goal_aware.py"
-    spec = importlib.util.spec_from_file_location("goal_aware", path)
-    goal_aware = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(goal_aware)
+    goal_aware = load_script("benchmarks/experiments/goal_aware.py")
 
     def cem(rows):
         return [(label, plan) for label, paradigm, plan in rows if paradigm == "cem"]

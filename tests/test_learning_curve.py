@@ -1,21 +1,19 @@
 """benchmarks/experiments/learning_curve.py: SR at a run's kept checkpoints, with the start-kind
 rates an env's targets are set on (Cube: unsolved starts; Push-T: goals that move the block)."""
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+
+from .conftest import load_script
 
 ROOT = Path(__file__).parents[1]
 SCRIPT = ROOT / "benchmarks" / "experiments" / "learning_curve.py"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("learning_curve", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/experiments/learning_curve.py")
 
 
 def _cell(sr, unsolved, started, must_move=None):
