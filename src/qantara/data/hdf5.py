@@ -204,8 +204,8 @@ def list_columns(f: h5py.File) -> dict[str, h5py.Dataset]:
 def content_sha256(path: str | os.PathLike, rows_per_read: int = 4096) -> str:
     """The sha256 of a dataset's content: each column's name, dtype, shape and values, in
     name order. It names the episodes a result was measured on: a file collected again
-    from the same seed on another machine gets the same digest (the file's own bytes hold
-    HDF5 metadata and compression that may differ), any changed value a new one."""
+    (another machine, other chunking or compression, whose bytes differ) keeps the digest
+    exactly when every value came out the same; one changed value gives a new one."""
     h = hashlib.sha256()
     with open_dataset(path) as f:
         for name, d in sorted(list_columns(f).items()):
