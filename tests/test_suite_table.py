@@ -126,6 +126,27 @@ def test_queue_runs_unfinished_cells_in_order_and_skips_finished_ones(tmp_path):
     ]
 
 
+def test_queue_skips_a_variants_cells_by_the_variants_own_names(tmp_path):
+    """With VARIANT set the suite's own cell is not the variant's: the queue asks
+    suite_run.sh for each cell's name rather than making it a second time."""
+    (tmp_path / "suite").mkdir()
+    (tmp_path / "suite" / "pusht-cpu-s11.json").write_text("{}")  # the suite's, not the variant's
+    (tmp_path / "suite" / "pusht-drop-policy-cpu-s22.json").write_text("{}")
+    log, record = tmp_path / "ran.txt", tmp_path / "record.sh"
+    record.write_text(f'echo "$*" >> {log}\n')
+    env = {
+        **os.environ,
+        "RESULTS": str(tmp_path),
+        "RUN_CELL": f"bash {record}",
+        "VARIANT": "drop-policy",
+        "TRAIN_ARGS": "--objective.modes forward inverse video joint",
+    }
+    subprocess.run(
+        ["bash", str(SUITE / "suite_queue.sh"), "pusht:11", "pusht:22"], env=env, check=True
+    )
+    assert log.read_text().splitlines() == ["pusht 11 5000 qantara"]
+
+
 def test_queue_stops_before_the_next_cell_when_the_stop_file_appears(tmp_path):
     (tmp_path / "suite").mkdir()
     log, record, stop = tmp_path / "ran.txt", tmp_path / "record.sh", tmp_path / "stop"

@@ -17,9 +17,6 @@
 # evaluation replace their outputs atomically.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-# a cell records the code that made it: refused from uncommitted code (src, benchmarks, the
-# build files) unless ALLOW_DIRTY=1, and then marked dirty in the tables
-${PYTHON:-.venv/bin/python} -m qantara.provenance --require-clean
 ENV=$1
 SEED=$2
 STEPS=${3:-5000}
@@ -48,6 +45,12 @@ NAME=$TAG-cpu-s$SEED
 Q=${QANTARA:-.venv/bin/qantara}  # the tests put a recorder here
 D=${DATA:-data}
 R=${RESULTS:-results}
+# RESULT_PATH_ONLY=1: print the cell's evaluation JSON and stop (suite_queue.sh's skip test,
+# so that the cell's name is made in this one place)
+if [ -n "${RESULT_PATH_ONLY:-}" ]; then echo "$R/suite/$NAME.json"; exit 0; fi
+# a cell records the code that made it: refused from uncommitted code (src, benchmarks, the
+# build files) unless ALLOW_DIRTY=1, and then marked dirty in the tables
+${PYTHON:-.venv/bin/python} -m qantara.provenance --require-clean
 RUNS=${RUNS:-runs}
 C=${CHECKPOINTS:-checkpoints}
 TRAIN_EPISODES=${TRAIN_EPISODES:-1000}
