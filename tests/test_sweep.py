@@ -201,9 +201,9 @@ def test_the_ablation_table_puts_each_recipe_beside_the_papers_row(tmp_path):
     assert "gamma0" not in ablations.table(doc, suite)
     extra = ablations.appendix(doc, suite)
     assert list(extra) == ["reference", "gamma0"] and extra["gamma0"][0]["mean"] == 10.0
-    assert "| gamma0 | 10.0 +- 0.0 (1) | 5.0 +- 0.0 (1) | not run | 31.5 +- 43.4 |" in (
-        ablations.appendix_markdown(extra, {})
-    )
+    md = ablations.appendix_markdown(extra, {})
+    assert "| gamma0 | 10.0 +- 0.0 (1) | 5.0 +- 0.0 (1) | not run | 31.5 +- 43.4 |" in md
+    assert md.endswith("|\n\n")  # the next section starts after a blank line, not in the table
 
 
 def test_the_ablation_table_names_an_env_whose_cells_saw_different_data(tmp_path):

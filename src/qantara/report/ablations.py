@@ -357,7 +357,8 @@ def appendix_markdown(rows: dict, k_rows: dict) -> str:
                 cells.append(text)
             lines.append(f"| {value} | " + " | ".join(cells) + " |")
         lines.append("")
-    return "\n".join(lines)
+    # a blank line after the last table, so the section that follows is not read as its row
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def markdown(rows: dict) -> str:
